@@ -1,0 +1,235 @@
+"""The simulated HEBI Daisy hexapod: PyBullet in DIRECT mode, one private physics client each.
+
+Physics at 240 Hz, position control at 20 Hz (both configurable). Actions in [-1, 1] map to joint
+targets through the robot model (0 = stand pose); each actuator's peak torque and top speed are
+enforced by the motors, never raised to make a design work.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+from coadapt_lab.adapters.base import AdapterSpec
+from coadapt_lab.config import SimConfig
+from coadapt_lab.designs import Design, DesignSpace
+from coadapt_lab.errors import AdapterError
+from coadapt_lab.robot import RobotModel
+from coadapt_lab.tasks import WalkForward
+from coadapt_lab.urdf import urdf_path
+
+
+@contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Silence C-level writes to fd 1 (PyBullet's banners) for the duration."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+with quiet_stdout():
+    import pybullet
+    from pybullet_utils import bullet_client
+
+GRAVITY = 9.81  # m/s^2
+FOOT_FRICTION = 1.0  # rubber on floor
+POSITION_GAIN = 0.3  # PyBullet motor position gain (dimensionless ERP-like factor)
+VELOCITY_GAIN = 1.0
+
+
+def observation_names(joint_names: list[str]) -> tuple[str, ...]:
+    return tuple(
+        [f"{j}/position" for j in joint_names]
+        + [f"{j}/velocity" for j in joint_names]
+        + ["base/vx", "base/vy", "base/vz", "base/roll", "base/pitch", "base/yaw", "base/height"]
+    )
+
+
+class DaisySimAdapter:
+    """HardwareAdapter for the simulated Daisy; also the engine of the Gymnasium environment."""
+
+    def __init__(self, sim: SimConfig | None = None, robot: str = "daisy"):
+        self.config = sim or SimConfig()
+        self.robot = robot
+        self.task = WalkForward()
+        self.design_space = DesignSpace.for_robot(robot)
+        self.n_substeps = max(1, round(self.config.physics_hz / self.config.control_hz))
+        original = RobotModel(self.design_space.original(), robot)
+        self.spec = AdapterSpec(
+            observation_names=observation_names(original.joint_names),
+            action_names=tuple(f"{j}/target" for j in original.joint_names),
+            control_hz=self.config.control_hz,
+            episode_steps=self.config.episode_steps,
+            can_mount=True,
+        )
+        self._client: Any = None
+        self.model: RobotModel | None = None
+        self._body = -1
+        self._plane = -1
+        self._ready = False
+
+    # lifecycle ---------------------------------------------------------------------------
+    def mount(self, design: Design) -> None:
+        """Build the design's body (validated again here: a bad design never reaches physics)."""
+        design = self.design_space.validate(design.values)
+        self.model = RobotModel(design, self.robot)
+        if self._client is None:
+            with quiet_stdout():  # PyBullet's C code prints to stdout, which is for data
+                self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        p = self._client
+        p.resetSimulation()
+        p.setGravity(0, 0, -GRAVITY)
+        p.setTimeStep(1.0 / self.config.physics_hz)
+        p.setPhysicsEngineParameter(numSolverIterations=self.config.solver_iterations, enableConeFriction=0)
+        plane_shape = p.createCollisionShape(pybullet.GEOM_PLANE)
+        self._plane = p.createMultiBody(0, plane_shape)
+        p.changeDynamics(self._plane, -1, lateralFriction=FOOT_FRICTION)
+        self._body = p.loadURDF(
+            str(urdf_path(self.model)),
+            basePosition=[0, 0, 1],
+            flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+        )
+        n = p.getNumJoints(self._body)
+        assert n == self.model.n_joints, "URDF and model disagree on the joints"
+        for j, joint in enumerate(self.model.joints):
+            p.changeDynamics(
+                self._body,
+                j,
+                lateralFriction=FOOT_FRICTION,
+                maxJointVelocity=joint.actuator.max_speed,
+                jointLowerLimit=joint.lower,
+                jointUpperLimit=joint.upper,
+            )
+        self._joint_ids = list(range(n))
+        self._ready = False
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.disconnect()
+            self._client = None
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: the client may be gone already
+            pass
+
+    # episodes ----------------------------------------------------------------------------
+    def reset(self, seed: int) -> tuple[np.ndarray, dict[str, Any]]:
+        """Randomised start state from `seed`: joint noise, a small drop, yaw noise."""
+        if self.model is None:
+            raise AdapterError("daisy-sim: reset() before mount(design)")
+        rng = np.random.default_rng(seed)
+        p, model, cfg = self._client, self.model, self.config
+        noise = rng.uniform(-cfg.start_joint_noise, cfg.start_joint_noise, model.n_joints)
+        start = np.clip(model.stand_pose + noise, model.lower_limits, model.upper_limits)
+        yaw = rng.uniform(-cfg.start_yaw_noise, cfg.start_yaw_noise)
+        height = model.standing_height() + cfg.start_drop_height
+        p.resetBasePositionAndOrientation(self._body, [0, 0, height], p.getQuaternionFromEuler([0, 0, yaw]))
+        p.resetBaseVelocity(self._body, [0, 0, 0], [0, 0, 0])
+        for j, q in zip(self._joint_ids, start):
+            p.resetJointState(self._body, j, float(q), 0.0)
+        self._targets = start.copy()
+        self._apply_targets()
+        self._ready = True
+        return self._observe()
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        if not self._ready or self.model is None:
+            raise AdapterError("daisy-sim: step() before reset()")
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (self.spec.n_act,):
+            raise AdapterError(f"daisy-sim: action must have shape ({self.spec.n_act},), got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise AdapterError("daisy-sim: action contains NaN or inf")
+        n_clipped = int(np.count_nonzero(np.abs(action) > 1.0))
+        self._targets = self.model.action_to_positions(action)
+        self._apply_targets()
+        p = self._client
+        for _ in range(self.n_substeps):
+            p.stepSimulation()
+        observation, info = self._observe()
+        info["n_clipped"] = n_clipped
+        return observation, info
+
+    def _apply_targets(self) -> None:
+        assert self.model is not None
+        p = self._client
+        for j, joint in enumerate(self.model.joints):
+            p.setJointMotorControl2(
+                self._body,
+                j,
+                pybullet.POSITION_CONTROL,
+                targetPosition=float(self._targets[j]),
+                force=joint.actuator.peak_torque,
+                maxVelocity=joint.actuator.max_speed,
+                positionGain=POSITION_GAIN,
+                velocityGain=VELOCITY_GAIN,
+            )
+
+    def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
+        """The 43 observations and the info dict (base pose, termination, joint torques)."""
+        p = self._client
+        states = p.getJointStates(self._body, self._joint_ids)
+        positions = np.array([s[0] for s in states])
+        velocities = np.array([s[1] for s in states])
+        torques = np.array([s[3] for s in states])
+        position, orientation = p.getBasePositionAndOrientation(self._body)
+        linear, _ = p.getBaseVelocity(self._body)
+        rotation = np.array(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+        body_velocity = rotation.T @ np.asarray(linear)
+        euler = p.getEulerFromQuaternion(orientation)
+        observation = np.concatenate([positions, velocities, body_velocity, euler, [position[2]]]).astype(
+            np.float32
+        )
+        base_pose = np.array([*position, *orientation])
+        chassis_contact = bool(p.getContactPoints(self._body, self._plane, -1, -1))
+        flipped = self.task.flipped(base_pose)
+        terminated = (self.config.terminate_on_flip and flipped) or (
+            self.config.terminate_on_chassis_contact and chassis_contact
+        )
+        info = {
+            "base_pose": base_pose,
+            "terminated": bool(terminated),
+            "flipped": flipped,
+            "chassis_contact": chassis_contact,
+            "joint_torques": torques,
+            "n_clipped": 0,
+        }
+        return observation, info
+
+    # model queries used by tests and recordings --------------------------------------------
+    def link_world_frames(self) -> dict[str, np.ndarray]:
+        """World 4x4 transform of every URDF link frame as PyBullet reports it."""
+        assert self.model is not None
+        p = self._client
+        frames = {}
+        position, orientation = p.getBasePositionAndOrientation(self._body)
+        frames["chassis"] = _pose_matrix(position, orientation, p)
+        for j, joint in enumerate(self.model.joints):
+            state = p.getLinkState(self._body, j, computeForwardKinematics=True)
+            frames[joint.child] = _pose_matrix(state[4], state[5], p)
+        return frames
+
+    def total_mass(self) -> float:
+        p = self._client
+        return sum(p.getDynamicsInfo(self._body, j)[0] for j in range(-1, p.getNumJoints(self._body)))
+
+
+def _pose_matrix(position: Any, orientation: Any, p: Any) -> np.ndarray:
+    matrix = np.eye(4)
+    matrix[:3, :3] = np.array(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+    matrix[:3, 3] = position
+    return matrix

@@ -1,0 +1,33 @@
+"""Adapters are found by name through the entry-point group `coadapt_lab.adapters`."""
+
+from __future__ import annotations
+
+from importlib.metadata import entry_points
+from typing import Any
+
+from coadapt_lab.errors import AdapterError
+
+GROUP = "coadapt_lab.adapters"
+BUILT_IN = {"daisy-sim": "coadapt_lab.adapters.daisy_sim:DaisySimAdapter"}
+
+
+def available_adapters() -> dict[str, str]:
+    """name -> "module:Class", built-in ones included even in an uninstalled checkout."""
+    found = dict(BUILT_IN)
+    found.update({ep.name: ep.value for ep in entry_points(group=GROUP)})
+    return dict(sorted(found.items()))
+
+
+def load_adapter(name: str, **options: Any) -> Any:
+    """Instantiate the adapter registered as `name`, passing `options` to its constructor."""
+    found = available_adapters()
+    if name not in found:
+        raise AdapterError(f"unknown adapter {name!r}: expected one of {', '.join(found)}")
+    module_name, _, attr = found[name].partition(":")
+    import importlib
+
+    try:
+        cls = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise AdapterError(f"adapter {name!r} ({found[name]}) cannot be loaded: {exc}") from None
+    return cls(**options)

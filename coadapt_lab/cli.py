@@ -1,0 +1,258 @@
+"""The `coadapt-lab` command line: parse, open the project, call the library, render.
+
+Exit codes: 0 success; 1 a user error (one line on stderr); 2 a usage error; 130 interrupted.
+Data goes to stdout, progress and messages to stderr. NO_COLOR is honoured.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from coadapt_lab import __version__
+from coadapt_lab.errors import InvalidDesign, LabError
+
+app = typer.Typer(
+    name="coadapt-lab",
+    help="Co-adapt a legged robot's body and controller, one physical prototype at a time.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=True,
+)
+design_app = typer.Typer(help="Record, show and retire designs.", no_args_is_help=True)
+app.add_typer(design_app, name="design")
+
+out = Console(highlight=False)
+err = Console(stderr=True, highlight=False)
+
+ProjectOption = Annotated[
+    Optional[Path],
+    typer.Option("--project", "-p", help="Project directory (else $COADAPT_PROJECT, else search upwards)."),
+]
+JsonOption = Annotated[bool, typer.Option("--json", help="Print a JSON object on stdout.")]
+WaitOption = Annotated[
+    bool, typer.Option("--wait", help="Wait for another writer's lock instead of failing.")
+]
+ParamOption = Annotated[Optional[list[str]], typer.Option("--param", help="NAME=VALUE in SI units (m, rad).")]
+
+
+def _version(value: bool) -> None:
+    if value:
+        out.print(f"coadapt-lab {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main_options(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version.")
+    ] = False,
+) -> None:
+    """Co-adapt a legged robot's body and controller, one physical prototype at a time."""
+
+
+def print_json(data: Any) -> None:
+    sys.stdout.write(json.dumps(data, indent=2, default=float) + "\n")
+
+
+@contextmanager
+def writing(project_path: Path | None, wait: bool) -> Iterator[Any]:
+    """Open the project and hold its writer lock for the command."""
+    from coadapt_lab.project import open_project
+
+    with open_project(project_path) as project, project.lock(wait=wait):
+        yield project
+
+
+def parse_params(pairs: list[str] | None) -> dict[str, str]:
+    params: dict[str, str] = {}
+    for pair in pairs or []:
+        name, sep, value = pair.partition("=")
+        if not sep or not name.strip():
+            raise InvalidDesign(f"--param {pair!r}: expected NAME=VALUE")
+        params[name.strip()] = value.strip()
+    return params
+
+
+# commands ----------------------------------------------------------------------------------
+@app.command()
+def init(
+    directory: Annotated[Path, typer.Argument(help="New project directory.")],
+    robot: Annotated[str, typer.Option(help="Robot description under hardware/.")] = "daisy",
+    seed: Annotated[int, typer.Option(help="Project seed: every random choice derives from it.")] = 0,
+    preset: Annotated[str, typer.Option(help="paper (the paper's budgets) or quick.")] = "paper",
+    as_json: JsonOption = False,
+) -> None:
+    """Create a project: coadapt.toml, coadapt.db, networks/, parts/, recordings/."""
+    from coadapt_lab.project import init_project
+
+    with init_project(directory, robot=robot, seed=seed, preset=preset) as project:
+        if as_json:
+            print_json({"project": str(project.root), "robot": robot, "seed": seed, "preset": preset})
+        else:
+            out.print(f"Initialised {robot} project in {project.root} (seed {seed}, preset {preset})")
+            err.print("Next: coadapt-lab next-design")
+
+
+@app.command()
+def status(project: ProjectOption = None, as_json: JsonOption = False) -> None:
+    """Show the project: robot, seed, designs with their episodes and best returns, totals."""
+    from coadapt_lab.project import open_project, status_report
+
+    with open_project(project) as opened:
+        report = status_report(opened)
+    if as_json:
+        print_json(report)
+        return
+    out.print(
+        f"[bold]{report['project']}[/]  robot {report['robot']}  seed {report['seed']}  "
+        f"preset {report['preset']}"
+    )
+    table = Table("design", "origin", "status", "episodes", "best return", "predicted")
+    for d in report["designs"]:  # type: ignore[union-attr]
+        marker = " *" if d["id"] == report["current_design"] else ""
+        table.add_row(
+            d["label"] + marker,
+            d["origin"],
+            d["status"],
+            str(d["episodes"]),
+            "-" if d["best_return"] is None else f"{d['best_return']:.2f}",
+            "-" if d["predicted_objective"] is None else f"{d['predicted_objective']:.2f}",
+        )
+    out.print(table)
+    totals = report["totals"]
+    out.print(
+        f"{totals['designs']} designs, {totals['episodes']} episodes, "  # type: ignore[index]
+        f"{totals['transitions']} transitions, {totals['checkpoints']} checkpoints"  # type: ignore[index]
+    )
+
+
+@design_app.command("add")
+def design_add(
+    param: ParamOption = None,
+    json_file: Annotated[
+        Optional[Path], typer.Option("--json", help="JSON file: {name: value} in SI units.")
+    ] = None,
+    project: ProjectOption = None,
+    wait: WaitOption = False,
+) -> None:
+    """Record a manual design (a prototype the lab built by its own choice) and make it current."""
+    from coadapt_lab.project import start_design
+
+    with writing(project, wait) as opened:
+        space = opened.design_space
+        if json_file is not None:
+            try:
+                text = json_file.read_text(encoding="utf-8")
+            except OSError as exc:
+                raise InvalidDesign(f"{json_file}: cannot read ({exc.strerror})") from None
+            try:
+                design = space.from_json(text)
+            except InvalidDesign as exc:
+                raise InvalidDesign(f"{json_file}: {exc}") from None
+        else:
+            design = space.from_mapping(parse_params(param), base=space.original())
+        design_id = start_design(opened, design.as_dict(), "manual")
+    out.print(f"design-{design_id:04d} recorded (manual)")
+
+
+@design_app.command("show")
+def design_show(
+    design_id: Annotated[int, typer.Argument(help="Design id (7 for design-0007).")],
+    project: ProjectOption = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Show one design: its parameters (mm and degrees), origin, status and episodes."""
+    from coadapt_lab.project import open_project
+
+    with open_project(project) as opened:
+        row = opened.store.design(design_id)
+        design = opened.design_space.from_mapping(row.params)
+        n_episodes, n_transitions, best = opened.store.counts().get(design_id, (0, 0, None))
+    if as_json:
+        print_json(
+            {
+                "id": row.id,
+                "label": row.label,
+                "origin": row.origin,
+                "status": row.status,
+                "status_reason": row.status_reason,
+                "params": row.params,
+                "as_built": row.as_built,
+                "predicted_objective": row.predicted_objective,
+                "proposer": row.proposer,
+                "episodes": n_episodes,
+                "transitions": n_transitions,
+                "best_return": best,
+            }
+        )
+        return
+    out.print(
+        f"[bold]{row.label}[/]  {row.origin}  {row.status}"
+        + (f" ({row.status_reason})" if row.status_reason else "")
+    )
+    table = Table("parameter", "value", "SI")
+    for (name, shown), value in zip(design.display(), design.values):
+        table.add_row(name, shown, f"{value:.6g}")
+    out.print(table)
+    out.print(f"{n_episodes} episodes, best return {best if best is not None else '-'}")
+
+
+@design_app.command("abandon")
+def design_abandon(
+    design_id: Annotated[int, typer.Argument(help="Design id.")],
+    infeasible: Annotated[
+        bool, typer.Option("--infeasible", help="It cannot be built or cannot stand: never propose near it.")
+    ] = False,
+    reason: Annotated[str, typer.Option(help="Why, for the lab notebook.")] = "",
+    project: ProjectOption = None,
+    wait: WaitOption = False,
+) -> None:
+    """Mark a design abandoned (or infeasible)."""
+    with writing(project, wait) as opened:
+        status_name = "infeasible" if infeasible else "abandoned"
+        with opened.store.db.atomic():
+            opened.store.set_design_status(design_id, status_name, reason or None)
+            opened.store.log_event(
+                "design abandon", f"design-{design_id:04d} {status_name}", {"reason": reason}
+            )
+    out.print(f"design-{design_id:04d} marked {status_name}")
+
+
+@app.command()
+def adapters(as_json: JsonOption = False) -> None:
+    """List the hardware adapters installed (entry-point group coadapt_lab.adapters)."""
+    from coadapt_lab.adapters.registry import available_adapters
+
+    found = available_adapters()
+    if as_json:
+        print_json(found)
+        return
+    table = Table("name", "provided by")
+    for name, target in found.items():
+        table.add_row(name, target)
+    out.print(table)
+
+
+def main() -> None:
+    """Console-script entry point: map LabError to one stderr line and exit code 1."""
+    try:
+        app()
+    except LabError as exc:
+        err.print(f"error: {exc}", markup=False, soft_wrap=True)
+        sys.exit(1)
+    except KeyboardInterrupt:
+        err.print("interrupted", markup=False)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

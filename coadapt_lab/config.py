@@ -1,0 +1,274 @@
+"""Typed project configuration with the paper's defaults, stored as coadapt.toml in the project.
+
+Each section is a frozen dataclass; the comment under a field gives its unit. `paper` is the
+default preset (Luck et al. 2019 and its official code); `quick` shrinks every budget for demos
+and tests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from coadapt_lab.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class ProjectSection:
+    robot: str = "daisy"
+    seed: int = 0
+    preset: str = "paper"
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    n_hidden_layers: int = 3
+    hidden_size: int = 200
+    batch_size: int = 256
+    lr: float = 3e-4
+    gamma: float = 0.99
+    tau: float = 0.005  # Polyak factor of the target networks
+    alpha: float = 0.01  # entropy temperature (fixed unless auto_alpha)
+    auto_alpha: bool = False  # tune alpha towards target entropy -|A|
+
+
+@dataclass(frozen=True)
+class ScheduleConfig:
+    n_initial_designs: int = 5  # the original plus four random designs
+    episodes_initial_design: int = 300
+    episodes_per_design: int = 100  # after the initial designs (the paper used 200 for Daisy)
+    individual_updates_per_episode: int = 1000
+    population_updates_per_episode: int = 250
+    population_policy_episodes: int = 3  # first episodes of a new design act with the pop. policy
+    population_batch_fraction: float = 0.1  # share of an individual batch from the pop. buffer
+    individual_buffer_capacity: int = 1_000_000  # transitions
+    population_buffer_capacity: int = 10_000_000  # transitions
+    eval_every: int = 10  # episodes between evaluations of the deterministic policy
+    checkpoints_keep: int = 3  # newest checkpoints kept (plus one per finished design)
+
+
+@dataclass(frozen=True)
+class ProposalConfig:
+    strategy: str = "q"  # q | sim | random
+    optimizer: str = "pso"  # pso | cmaes
+    exploration: str = "random"  # random | novelty
+    n_start_states: int = 32  # start states averaged in the Q-objective (up to 256)
+    pso_particles: int = 700
+    pso_iterations: int = 250
+    pso_c1: float = 0.5
+    pso_c2: float = 0.3
+    pso_w: float = 0.9
+    sim_particles: int = 35
+    sim_iterations: int = 30
+    novelty_neighbours: int = 5
+    min_episodes_to_exploit: int = 10
+    length_resolution: float = 0.0  # m; 0 = continuous
+    infeasible_distance: float = 0.05  # in the [-1, 1]-scaled design space
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    control_hz: float = 20.0  # Hz
+    physics_hz: float = 240.0  # Hz
+    solver_iterations: int = 8  # PyBullet constraint-solver iterations per physics step
+    episode_steps: int = 200  # control steps
+    terminate_on_flip: bool = True
+    terminate_on_chassis_contact: bool = True
+    start_joint_noise: float = 0.05  # rad, uniform +- on every joint at reset
+    start_drop_height: float = 0.02  # m, above the standing height
+    start_yaw_noise: float = 0.1  # rad, uniform +-
+
+
+@dataclass(frozen=True)
+class RecordingConfig:
+    enabled: bool = True
+
+
+@dataclass(frozen=True)
+class Config:
+    project: ProjectSection = field(default_factory=ProjectSection)
+    sac: SACConfig = field(default_factory=SACConfig)
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    proposal: ProposalConfig = field(default_factory=ProposalConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    recording: RecordingConfig = field(default_factory=RecordingConfig)
+    provenance: dict[str, str] = field(default_factory=dict)  # how the project was made
+
+
+PRESETS = ("paper", "quick")
+
+_QUICK_OVERRIDES: dict[str, dict[str, Any]] = {
+    "schedule": dict(
+        episodes_initial_design=6,
+        episodes_per_design=4,
+        individual_updates_per_episode=60,
+        population_updates_per_episode=20,
+        population_policy_episodes=2,
+        eval_every=3,
+    ),
+    "proposal": dict(
+        min_episodes_to_exploit=4, pso_particles=200, pso_iterations=50, sim_particles=6, sim_iterations=3
+    ),
+    "sim": dict(episode_steps=100),
+}
+
+
+def make_config(robot: str, seed: int, preset: str) -> Config:
+    """The configuration `init` writes: the paper's defaults, shrunk by the `quick` preset."""
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}: expected one of {', '.join(PRESETS)}")
+    config = Config(project=ProjectSection(robot=robot, seed=seed, preset=preset))
+    if preset == "quick":
+        for section, values in _QUICK_OVERRIDES.items():
+            config = replace(config, **{section: replace(getattr(config, section), **values)})
+    return config
+
+
+def _section_types() -> dict[str, type]:
+    return {f.name: f.type for f in fields(Config) if f.name != "provenance"}  # type: ignore[misc]
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    return json.dumps(str(value))
+
+
+def to_toml(config: Config) -> str:
+    lines = ["# coadapt-lab project configuration (written by `coadapt-lab init`).", ""]
+    for name in _section_types():
+        lines.append(f"[{name}]")
+        section = getattr(config, name)
+        for f in fields(section):
+            lines.append(f"{f.name} = {_format_value(getattr(section, f.name))}")
+        lines.append("")
+    lines.append("[provenance]")
+    lines.extend(f"{k} = {_format_value(v)}" for k, v in config.provenance.items())
+    lines.append("")
+    return "\n".join(lines)
+
+
+def _line_of(text: str, section: str, key: str | None) -> int:
+    """1-based line of `key` in `[section]` (or of the section header), 0 when absent."""
+    current = None
+    for number, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        header = re.fullmatch(r"\[\s*([^\]]+?)\s*\]", stripped)
+        if header:
+            current = header.group(1)
+            if key is None and current == section:
+                return number
+            continue
+        if key is not None and current == section and re.match(rf"{re.escape(key)}\s*=", stripped):
+            return number
+    return 0
+
+
+def _check_type(value: Any, expected: Any) -> Any:
+    """Coerce a TOML value to a field's type, or raise TypeError."""
+    kind = {"int": int, "float": float, "bool": bool, "str": str}.get(
+        expected if isinstance(expected, str) else getattr(expected, "__name__", "")
+    )
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise TypeError("true or false")
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TypeError("an integer")
+        return value
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TypeError("a number")
+        return float(value)
+    if kind is str:
+        if not isinstance(value, str):
+            raise TypeError("a string")
+        return value
+    raise TypeError(f"a value of type {expected}")
+
+
+def parse_config(text: str, path: Path) -> Config:
+    """Parse coadapt.toml; every error names the file, the key and its line."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    sections = _section_types()
+    built: dict[str, Any] = {}
+    for name, value in raw.items():
+        if name == "provenance":
+            built["provenance"] = {str(k): str(v) for k, v in value.items()}
+            continue
+        if name not in sections:
+            line = _line_of(text, name, None)
+            raise ConfigError(
+                f"{path}:{line}: unknown section [{name}]: expected one of {', '.join(sections)}"
+            )
+        cls = sections[name]
+        cls = globals()[cls] if isinstance(cls, str) else cls
+        known = {f.name: f.type for f in fields(cls)}
+        kwargs = {}
+        for key, item in value.items():
+            line = _line_of(text, name, key)
+            if key not in known:
+                raise ConfigError(f"{path}:{line}: unknown key {name}.{key}")
+            try:
+                kwargs[key] = _check_type(item, known[key])
+            except TypeError as exc:
+                raise ConfigError(f"{path}:{line}: {name}.{key} = {item!r}: expected {exc}") from None
+        built[name] = cls(**kwargs)
+    config = Config(**built)
+    _check_values(config, path, text)
+    return config
+
+
+def _check_values(config: Config, path: Path, text: str) -> None:
+    def fail(section: str, key: str, expected: str) -> None:
+        value = getattr(getattr(config, section), key)
+        line = _line_of(text, section, key)
+        raise ConfigError(f"{path}:{line}: {section}.{key} = {value!r}: expected {expected}")
+
+    if config.project.preset not in PRESETS:
+        fail("project", "preset", " or ".join(PRESETS))
+    for f in fields(SACConfig):
+        if f.name != "auto_alpha" and getattr(config.sac, f.name) <= 0:
+            fail("sac", f.name, "a positive number")
+    if not 0 < config.sac.gamma < 1:
+        fail("sac", "gamma", "a number in (0, 1)")
+    if not 0 <= config.schedule.population_batch_fraction < 1:
+        fail("schedule", "population_batch_fraction", "a number in [0, 1)")
+    for f in fields(ScheduleConfig):
+        if f.type in ("int", int) and getattr(config.schedule, f.name) < 0:
+            fail("schedule", f.name, "a non-negative integer")
+    if config.proposal.strategy not in ("q", "sim", "random"):
+        fail("proposal", "strategy", "q, sim or random")
+    if config.proposal.optimizer not in ("pso", "cmaes"):
+        fail("proposal", "optimizer", "pso or cmaes")
+    if config.proposal.exploration not in ("random", "novelty"):
+        fail("proposal", "exploration", "random or novelty")
+    if not 1 <= config.proposal.n_start_states <= 256:
+        fail("proposal", "n_start_states", "an integer in [1, 256]")
+    if config.sim.control_hz <= 0 or config.sim.physics_hz < config.sim.control_hz:
+        fail("sim", "control_hz", "a positive rate not above sim.physics_hz")
+    if config.sim.episode_steps < 1:
+        fail("sim", "episode_steps", "a positive integer")
+
+
+def read_config(path: Path) -> Config:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    return parse_config(text, path)
+
+
+def as_dict(config: Config) -> dict[str, Any]:
+    return dataclasses.asdict(config)

@@ -1,0 +1,194 @@
+"""The design space ξ: names, units, bounds, the original design, validation, scaling, mirroring.
+
+Pure core: numpy only. A `Design` is an immutable, validated point of a `DesignSpace`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from coadapt_lab.errors import ConfigError, InvalidDesign
+from coadapt_lab.resources import load_robot_description
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One design parameter."""
+
+    name: str
+    unit: str  # "m" or "rad"
+    low: float
+    high: float
+    original: float
+    description: str = ""
+
+    def display(self, value: float) -> str:
+        """Human units: millimetres for lengths, degrees for angles."""
+        if self.unit == "m":
+            return f"{value * 1000:.1f} mm"
+        if self.unit == "rad":
+            return f"{math.degrees(value):+.2f}°"
+        return f"{value:g} {self.unit}"
+
+
+@dataclass(frozen=True)
+class LegDesign:
+    """What one leg gets from the design after mirroring."""
+
+    upper: float  # m, shoulder axis to elbow axis
+    lower: float  # m, elbow axis to foot centre
+    base_offset: float  # rad, offset of the base joint's range
+
+
+@dataclass(frozen=True)
+class Design:
+    """A validated design vector; `values` is in SI units in the space's parameter order."""
+
+    space: DesignSpace
+    values: tuple[float, ...]
+
+    @property
+    def vector(self) -> np.ndarray:
+        """(d,) float64"""
+        return np.asarray(self.values, dtype=np.float64)
+
+    def as_dict(self) -> dict[str, float]:
+        return {p.name: v for p, v in zip(self.space.parameters, self.values)}
+
+    def to_json(self) -> str:
+        return json.dumps(self.as_dict())
+
+    def legs(self) -> list[LegDesign]:
+        return self.space.expand_to_legs(self.vector)
+
+    def display(self) -> list[tuple[str, str]]:
+        return [(p.name, p.display(v)) for p, v in zip(self.space.parameters, self.values)]
+
+
+class DesignSpace:
+    """The bounded box of designs for one robot, with the left/right mirroring of its legs."""
+
+    def __init__(self, parameters: Iterable[Parameter], leg_pairs: list[str]):
+        self.parameters: tuple[Parameter, ...] = tuple(parameters)
+        self.names: tuple[str, ...] = tuple(p.name for p in self.parameters)
+        self.low = np.array([p.low for p in self.parameters])
+        self.high = np.array([p.high for p in self.parameters])
+        self.leg_pairs = leg_pairs  # pair name of each leg, e.g. ["front", "front", "middle", ...]
+        for pair in set(leg_pairs):
+            for suffix in ("upper", "lower", "base_offset"):
+                if f"{pair}_{suffix}" not in self.names:
+                    raise ConfigError(f"design space lacks parameter {pair}_{suffix!s}")
+
+    @classmethod
+    def for_robot(cls, robot: str) -> DesignSpace:
+        description = load_robot_description(robot)
+        try:
+            parameters = [
+                Parameter(
+                    name=str(p["name"]),
+                    unit=str(p["unit"]),
+                    low=float(p["low"]),
+                    high=float(p["high"]),
+                    original=float(p["original"]),
+                    description=str(p.get("description", "")),
+                )
+                for p in description["design"]
+            ]
+            pairs = [str(leg["pair"]) for leg in description["legs"]]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"hardware/{robot}/robot.toml: bad [[design]] entry ({exc})") from None
+        return cls(parameters, pairs)
+
+    @property
+    def dim(self) -> int:
+        return len(self.parameters)
+
+    def original(self) -> Design:
+        return self.validate([p.original for p in self.parameters])
+
+    def validate(self, values: Any) -> Design:
+        """Check length, finiteness and bounds; the error names the parameter, value and bounds."""
+        try:
+            vector = np.asarray(values, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidDesign(f"design must be {self.dim} numbers, got {values!r}") from None
+        if vector.shape != (self.dim,):
+            raise InvalidDesign(
+                f"design must have {self.dim} values ({', '.join(self.names)}), got shape {vector.shape}"
+            )
+        for p, v in zip(self.parameters, vector):
+            if not math.isfinite(v):
+                raise InvalidDesign(f"design parameter {p.name} = {v}: expected a finite number")
+            if not p.low <= v <= p.high:
+                raise InvalidDesign(
+                    f"design parameter {p.name} = {v:g} {p.unit}: expected within "
+                    f"[{p.low:g}, {p.high:g}] {p.unit}"
+                )
+        return Design(self, tuple(float(v) for v in vector))
+
+    def from_mapping(self, params: Mapping[str, Any], base: Design | None = None) -> Design:
+        """A design from name=value pairs; names missing from `params` come from `base`."""
+        unknown = sorted(set(params) - set(self.names))
+        if unknown:
+            raise InvalidDesign(
+                f"unknown design parameter {unknown[0]!r}: expected one of {', '.join(self.names)}"
+            )
+        if base is None:
+            missing = [n for n in self.names if n not in params]
+            if missing:
+                raise InvalidDesign(f"design parameter {missing[0]} is missing")
+        values = []
+        for i, name in enumerate(self.names):
+            if name in params:
+                try:
+                    values.append(float(params[name]))
+                except (TypeError, ValueError):
+                    raise InvalidDesign(
+                        f"design parameter {name} = {params[name]!r}: expected a number"
+                    ) from None
+            else:
+                assert base is not None
+                values.append(base.values[i])
+        return self.validate(values)
+
+    def from_json(self, text: str) -> Design:
+        try:
+            params = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InvalidDesign(f"design JSON is malformed: {exc}") from None
+        if not isinstance(params, dict):
+            raise InvalidDesign("design JSON must be an object of parameter names to values")
+        return self.from_mapping(params)
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """(n, d) designs drawn uniformly within the bounds."""
+        return rng.uniform(self.low, self.high, size=(n, self.dim))
+
+    def to_unit(self, vectors: np.ndarray) -> np.ndarray:
+        """Scale designs (..., d) from their bounds to [-1, 1]: the networks' design input."""
+        return 2.0 * (vectors - self.low) / (self.high - self.low) - 1.0
+
+    def from_unit(self, scaled: np.ndarray) -> np.ndarray:
+        """Inverse of `to_unit`."""
+        return self.low + (np.asarray(scaled) + 1.0) * 0.5 * (self.high - self.low)
+
+    def clip(self, vectors: np.ndarray) -> np.ndarray:
+        return np.clip(vectors, self.low, self.high)
+
+    def expand_to_legs(self, vector: np.ndarray) -> list[LegDesign]:
+        """Mirror the per-pair parameters onto the legs (left and right of a pair are equal)."""
+        values = dict(zip(self.names, np.asarray(vector, dtype=float)))
+        return [
+            LegDesign(
+                upper=float(values[f"{pair}_upper"]),
+                lower=float(values[f"{pair}_lower"]),
+                base_offset=float(values[f"{pair}_base_offset"]),
+            )
+            for pair in self.leg_pairs
+        ]

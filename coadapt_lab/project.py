@@ -1,0 +1,236 @@
+"""The project directory: create, discover (like git), open, lock, and the paths inside it."""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import replace
+from importlib import metadata
+from pathlib import Path
+
+from coadapt_lab import __version__
+from coadapt_lab.config import Config, make_config, read_config, to_toml
+from coadapt_lab.designs import DesignSpace
+from coadapt_lab.errors import ProjectExists, ProjectLocked, ProjectNotFound
+from coadapt_lab.files import atomic_write_bytes
+from coadapt_lab.resources import load_robot_description
+from coadapt_lab.store import Store
+
+CONFIG_NAME = "coadapt.toml"
+DB_NAME = "coadapt.db"
+LOCK_NAME = ".coadapt.lock"
+SUBDIRS = ("networks", "parts", "recordings")
+ENV_VAR = "COADAPT_PROJECT"
+
+
+def provenance() -> dict[str, str]:
+    """How a project was made: tool, Python, torch and pybullet versions, git revision."""
+    info = {"coadapt_lab": __version__, "python": platform.python_version()}
+    for package in ("torch", "pybullet"):
+        try:
+            info[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            info[package] = "not installed"
+    try:
+        revision = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+        if revision.returncode == 0:
+            info["git_revision"] = revision.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return info
+
+
+class Project:
+    """An open project directory. Opening needs no lock (SQLite WAL); writers take `lock()`."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        self.config: Config = read_config(root / CONFIG_NAME)
+        self.design_space = DesignSpace.for_robot(self.config.project.robot)
+        self.store = Store(root / DB_NAME)
+
+    # paths -------------------------------------------------------------------------------
+    @property
+    def networks_dir(self) -> Path:
+        return self.root / "networks"
+
+    @property
+    def parts_dir(self) -> Path:
+        return self.root / "parts"
+
+    @property
+    def recordings_dir(self) -> Path:
+        return self.root / "recordings"
+
+    @property
+    def seed(self) -> int:
+        return self.config.project.seed
+
+    def close(self) -> None:
+        self.store.close()
+
+    def __enter__(self) -> Project:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @contextmanager
+    def lock(self, wait: bool = False) -> Iterator[None]:
+        """Exclusive writer lock. The OS drops it when the holder dies, so it is never stale."""
+        path = self.root / LOCK_NAME
+        handle = open(path, "a+")
+        try:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            except OSError as exc:
+                if exc.errno not in (errno.EAGAIN, errno.EACCES):
+                    raise
+                handle.seek(0)
+                holder = handle.read().strip() or "unknown"
+                raise ProjectLocked(
+                    f"project is locked by PID {holder} ({self.root}); wait for it or use --wait"
+                ) from None
+            handle.seek(0)
+            handle.truncate()
+            handle.write(str(os.getpid()))
+            handle.flush()
+            try:
+                yield
+            finally:
+                handle.seek(0)
+                handle.truncate()
+                handle.flush()
+                fcntl.flock(handle, fcntl.LOCK_UN)
+        finally:
+            handle.close()
+
+
+def is_project(path: Path) -> bool:
+    return (path / CONFIG_NAME).is_file() and (path / DB_NAME).is_file()
+
+
+def init_project(root: Path, robot: str, seed: int, preset: str) -> Project:
+    """Create the project directory of DESIGN.md §3. Refuses existing projects and non-empty dirs.
+
+    Everything is built in a temporary sibling folder and renamed into place, so a failure
+    leaves nothing behind.
+    """
+    root = root.resolve()
+    if is_project(root):
+        raise ProjectExists(f"{root} is already a coadapt-lab project")
+    if root.exists() and (not root.is_dir() or any(root.iterdir())):
+        raise ProjectExists(f"{root} exists and is not an empty directory")
+    load_robot_description(robot)  # unknown robot -> ConfigError before anything is written
+    config = replace(make_config(robot, seed, preset), provenance=provenance())
+    root.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
+    try:
+        for sub in SUBDIRS:
+            (staging / sub).mkdir()
+        atomic_write_bytes(staging / CONFIG_NAME, to_toml(config).encode())
+        store = Store(staging / DB_NAME)
+        details = {"seed": seed, "preset": preset, **config.provenance}
+        store.log_event("init", f"created project for robot {robot}", details)
+        store.close()
+        if root.exists():
+            root.rmdir()
+        os.replace(staging, root)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return Project(root)
+
+
+def find_project_root(explicit: Path | str | None = None, cwd: Path | None = None) -> Path:
+    """--project, then $COADAPT_PROJECT, then the current directory and its parents."""
+    if explicit is not None:
+        explicit = Path(explicit)
+        if not is_project(explicit):
+            raise ProjectNotFound(f"{explicit} is not a coadapt-lab project (no {CONFIG_NAME})")
+        return explicit.resolve()
+    env = os.environ.get(ENV_VAR)
+    if env:
+        if not is_project(Path(env)):
+            raise ProjectNotFound(f"{ENV_VAR}={env} is not a coadapt-lab project")
+        return Path(env).resolve()
+    start = (cwd or Path.cwd()).resolve()
+    for candidate in (start, *start.parents):
+        if is_project(candidate):
+            return candidate
+    raise ProjectNotFound(
+        f"not inside a coadapt-lab project ({start} or any parent); use --project or `coadapt-lab init DIR`"
+    )
+
+
+def open_project(explicit: Path | str | None = None) -> Project:
+    return Project(find_project_root(explicit))
+
+
+def start_design(project: Project, params: dict[str, float], origin: str, **fields: object) -> int:
+    """Record a new design and make it current; the previous current design is retired
+    (or abandoned, if it never got an episode), in one transaction."""
+    store = project.store
+    with store.db.atomic():
+        previous = store.current_design()
+        design_id = store.add_design(params, origin, **fields)  # type: ignore[arg-type]
+        if previous is not None:
+            if store.counts().get(previous.id, (0, 0, None))[0] > 0:
+                store.set_design_status(previous.id, "retired")
+            else:
+                store.set_design_status(previous.id, "abandoned", f"superseded by design-{design_id:04d}")
+        store.log_event(origin, f"design-{design_id:04d} recorded", {"params": params})
+    return design_id
+
+
+def status_report(project: Project) -> dict[str, object]:
+    """The project at a glance; the stable object behind `coadapt-lab status --json`."""
+    store = project.store
+    counts = store.counts()
+    current = store.current_design()
+    designs = []
+    for row in store.designs():
+        n_episodes, n_transitions, best = counts.get(row.id, (0, 0, None))
+        designs.append(
+            {
+                "id": row.id,
+                "label": row.label,
+                "origin": row.origin,
+                "status": row.status,
+                "status_reason": row.status_reason,
+                "params": row.params,
+                "as_built": row.as_built,
+                "predicted_objective": row.predicted_objective,
+                "episodes": n_episodes,
+                "transitions": n_transitions,
+                "best_return": best,
+            }
+        )
+    return {
+        "project": str(project.root),
+        "robot": project.config.project.robot,
+        "seed": project.seed,
+        "preset": project.config.project.preset,
+        "schema_version": store.schema_version(),
+        "current_design": current.id if current else None,
+        "designs": designs,
+        "totals": {
+            "designs": len(designs),
+            "episodes": sum(d["episodes"] for d in designs),
+            "transitions": sum(d["transitions"] for d in designs),
+            "checkpoints": len(list(store.db.query("select id from checkpoints"))),
+        },
+    }

@@ -1,0 +1,359 @@
+"""The SQLite store (WAL mode): the project's single source of truth.
+
+Designs, episodes (with their transition arrays as typed BLOBs), checkpoints and an append-only
+event log. The schema evolves only through the named migrations below, never edited once released.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sqlite_utils
+from sqlite_utils import Migrations
+
+from coadapt_lab.episodes import ARRAY_NAMES, Episode
+from coadapt_lab.errors import NotFound
+
+ORIGINS = ("initial", "exploit", "explore", "manual", "baseline")
+STATUSES = ("proposed", "active", "retired", "abandoned", "infeasible")
+
+migrations = Migrations("coadapt_lab")
+
+
+@migrations()
+def m001_initial_schema(db: sqlite_utils.Database) -> None:
+    db["designs"].create(
+        {
+            "id": int,
+            "created_at": str,
+            "origin": str,
+            "params": str,  # JSON object name -> SI value
+            "status": str,
+            "status_reason": str,
+            "predicted_objective": float,
+            "proposer": str,  # JSON: strategy, seed, optimiser statistics
+            "as_built": str,  # JSON object of measured values, or NULL
+        },
+        pk="id",
+        not_null={"created_at", "origin", "params", "status"},
+    )
+    db["episodes"].create(
+        {
+            "id": int,
+            "design_id": int,
+            "source": str,
+            "purpose": str,
+            "created_at": str,
+            "n_steps": int,
+            "return": float,
+            "terminated": int,
+            "truncated": int,
+            "sha256": str,
+            "arrays": str,  # JSON: name -> {"dtype": ..., "shape": [...]}
+            "metadata": str,
+            "observations": bytes,
+            "actions": bytes,
+            "rewards": bytes,
+            "base_poses": bytes,
+        },
+        pk="id",
+        foreign_keys=[("design_id", "designs", "id")],
+        not_null={"design_id", "n_steps", "sha256", "observations", "actions", "rewards"},
+    )
+    db["episodes"].create_index(["sha256"], unique=True)
+    db["episodes"].create_index(["design_id"])
+    db["checkpoints"].create(
+        {
+            "id": int,
+            "kind": str,
+            "design_id": int,
+            "after_episode_id": int,
+            "path": str,
+            "sha256": str,
+            "updates": int,
+            "created_at": str,
+        },
+        pk="id",
+        not_null={"kind", "path", "sha256"},
+    )
+    db["events"].create(
+        {"id": int, "created_at": str, "command": str, "message": str, "data": str},
+        pk="id",
+    )
+
+
+SCHEMA_VERSION = len(migrations._migrations)
+
+
+def now() -> str:
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
+
+
+@dataclass(frozen=True)
+class DesignRow:
+    id: int
+    created_at: str
+    origin: str
+    params: dict[str, float]
+    status: str
+    status_reason: str | None
+    predicted_objective: float | None
+    proposer: dict[str, Any]
+    as_built: dict[str, float] | None
+
+    @property
+    def label(self) -> str:
+        return design_label(self.id)
+
+    @property
+    def effective_params(self) -> dict[str, float]:
+        """What was really built when measured, else what was proposed."""
+        return self.as_built or self.params
+
+
+def design_label(design_id: int) -> str:
+    return f"design-{design_id:04d}"
+
+
+def episode_label(episode_id: int) -> str:
+    return f"episode-{episode_id:04d}"
+
+
+@dataclass(frozen=True)
+class EpisodeSummary:
+    id: int
+    design_id: int
+    source: str
+    purpose: str
+    created_at: str
+    n_steps: int
+    episode_return: float
+    terminated: bool
+    truncated: bool
+
+
+def _design_row(row: dict[str, Any]) -> DesignRow:
+    return DesignRow(
+        id=row["id"],
+        created_at=row["created_at"],
+        origin=row["origin"],
+        params=json.loads(row["params"]),
+        status=row["status"],
+        status_reason=row["status_reason"],
+        predicted_objective=row["predicted_objective"],
+        proposer=json.loads(row["proposer"] or "{}"),
+        as_built=json.loads(row["as_built"]) if row["as_built"] else None,
+    )
+
+
+class Store:
+    """Typed queries over coadapt.db. Every multi-row write runs inside one transaction."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.db = sqlite_utils.Database(path)
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute("PRAGMA foreign_keys=ON")
+        self.db.execute("PRAGMA busy_timeout=10000")
+        migrations.apply(self.db)
+
+    def close(self) -> None:
+        self.db.close()
+
+    def schema_version(self) -> int:
+        return len(migrations.applied(self.db))
+
+    # designs -------------------------------------------------------------------------------
+    def add_design(
+        self,
+        params: dict[str, float],
+        origin: str,
+        status: str = "proposed",
+        predicted_objective: float | None = None,
+        proposer: dict[str, Any] | None = None,
+    ) -> int:
+        assert origin in ORIGINS and status in STATUSES
+        table = self.db.table("designs")
+        table.insert(
+            {
+                "created_at": now(),
+                "origin": origin,
+                "params": json.dumps(params),
+                "status": status,
+                "status_reason": None,
+                "predicted_objective": predicted_objective,
+                "proposer": json.dumps(proposer or {}),
+                "as_built": None,
+            }
+        )
+        assert table.last_pk is not None
+        return int(table.last_pk)
+
+    def design(self, design_id: int) -> DesignRow:
+        rows = list(self.db.query("select * from designs where id = ?", [design_id]))
+        if not rows:
+            raise NotFound(f"{design_label(design_id)} does not exist")
+        return _design_row(rows[0])
+
+    def designs(self) -> list[DesignRow]:
+        return [_design_row(r) for r in self.db.query("select * from designs order by id")]
+
+    def current_design(self) -> DesignRow | None:
+        """The design new episodes belong to: the newest one proposed or active."""
+        rows = list(
+            self.db.query(
+                "select * from designs where status in ('proposed', 'active') order by id desc limit 1"
+            )
+        )
+        return _design_row(rows[0]) if rows else None
+
+    def set_design_status(self, design_id: int, status: str, reason: str | None = None) -> None:
+        assert status in STATUSES
+        self.design(design_id)
+        self.db.table("designs").update(design_id, {"status": status, "status_reason": reason})
+
+    def set_as_built(self, design_id: int, params: dict[str, float]) -> None:
+        self.design(design_id)
+        self.db.table("designs").update(design_id, {"as_built": json.dumps(params)})
+
+    # episodes ------------------------------------------------------------------------------
+    def has_episode_hash(self, sha256: str) -> bool:
+        return bool(list(self.db.query("select 1 from episodes where sha256 = ?", [sha256])))
+
+    def add_episode(self, design_id: int, episode: Episode) -> int:
+        arrays = episode.arrays()
+        layout = {k: {"dtype": str(a.dtype), "shape": list(a.shape)} for k, a in arrays.items()}
+        row: dict[str, Any] = {
+            "design_id": design_id,
+            "source": episode.source,
+            "purpose": episode.purpose,
+            "created_at": now(),
+            "n_steps": episode.n_steps,
+            "return": episode.episode_return,
+            "terminated": int(episode.terminated),
+            "truncated": int(episode.truncated),
+            "sha256": episode.sha256(),
+            "arrays": json.dumps(layout),
+            "metadata": json.dumps(episode.metadata),
+        }
+        for name in ARRAY_NAMES:
+            row[name] = arrays[name].tobytes() if name in arrays else None
+        table = self.db.table("episodes")
+        table.insert(row)
+        assert table.last_pk is not None
+        return int(table.last_pk)
+
+    def episode_summaries(self, design_id: int | None = None) -> list[EpisodeSummary]:
+        where, args = ("where design_id = ?", [design_id]) if design_id is not None else ("", [])
+        sql = (
+            "select id, design_id, source, purpose, created_at, n_steps, [return], terminated, "
+            f"truncated from episodes {where} order by id"
+        )
+        return [
+            EpisodeSummary(
+                id=r["id"],
+                design_id=r["design_id"],
+                source=r["source"],
+                purpose=r["purpose"],
+                created_at=r["created_at"],
+                n_steps=r["n_steps"],
+                episode_return=r["return"],
+                terminated=bool(r["terminated"]),
+                truncated=bool(r["truncated"]),
+            )
+            for r in self.db.query(sql, args)
+        ]
+
+    def episode(self, episode_id: int) -> Episode:
+        rows = list(self.db.query("select * from episodes where id = ?", [episode_id]))
+        if not rows:
+            raise NotFound(f"{episode_label(episode_id)} does not exist")
+        return _episode_from_row(rows[0])
+
+    def iter_episode_arrays(
+        self, columns: tuple[str, ...], purpose: str = "train", newest_first: bool = False
+    ) -> Iterator[tuple[int, int, dict[str, np.ndarray]]]:
+        """(episode id, design id, {column: array}) for every episode of a purpose, fast."""
+        order = "desc" if newest_first else "asc"
+        cols = ", ".join(columns)
+        sql = f"select id, design_id, arrays, {cols} from episodes where purpose = ? order by id {order}"
+        for row in self.db.execute(sql, [purpose]):
+            layout = json.loads(row[2])
+            arrays = {name: _decode(row[3 + i], layout[name]) for i, name in enumerate(columns)}
+            yield row[0], row[1], arrays
+
+    def counts(self) -> dict[int, tuple[int, int, float | None]]:
+        """design id -> (train episodes, transitions, best return) over all episodes."""
+        sql = (
+            "select design_id, sum(purpose = 'train'), sum(case when purpose = 'train' then "
+            "n_steps else 0 end), max([return]) from episodes group by design_id"
+        )
+        return {r[0]: (int(r[1] or 0), int(r[2] or 0), r[3]) for r in self.db.execute(sql)}
+
+    # checkpoints ---------------------------------------------------------------------------
+    def add_checkpoint(
+        self,
+        kind: str,
+        design_id: int | None,
+        after_episode_id: int | None,
+        path: str,
+        sha256: str,
+        updates: int,
+    ) -> int:
+        table = self.db.table("checkpoints")
+        table.insert(
+            {
+                "kind": kind,
+                "design_id": design_id,
+                "after_episode_id": after_episode_id,
+                "path": path,
+                "sha256": sha256,
+                "updates": updates,
+                "created_at": now(),
+            }
+        )
+        assert table.last_pk is not None
+        return int(table.last_pk)
+
+    def checkpoints(self, kind: str) -> list[dict[str, Any]]:
+        """Newest first."""
+        return list(self.db.query("select * from checkpoints where kind = ? order by id desc", [kind]))
+
+    def delete_checkpoint(self, checkpoint_id: int) -> None:
+        self.db.table("checkpoints").delete(checkpoint_id)
+
+    # events --------------------------------------------------------------------------------
+    def log_event(self, command: str, message: str, data: dict[str, Any] | None = None) -> None:
+        self.db.table("events").insert(
+            {"created_at": now(), "command": command, "message": message, "data": json.dumps(data or {})}
+        )
+
+    def events(self) -> list[dict[str, Any]]:
+        return list(self.db.query("select * from events order by id"))
+
+
+def _decode(blob: bytes | None, layout: dict[str, Any] | None) -> np.ndarray:
+    assert blob is not None and layout is not None
+    return np.frombuffer(blob, dtype=np.dtype(layout["dtype"])).reshape(layout["shape"])
+
+
+def _episode_from_row(row: dict[str, Any]) -> Episode:
+    layout = json.loads(row["arrays"])
+    arrays = {name: _decode(row[name], layout[name]) for name in ARRAY_NAMES if row[name] is not None}
+    return Episode(
+        observations=arrays["observations"],
+        actions=arrays["actions"],
+        rewards=arrays["rewards"],
+        base_poses=arrays.get("base_poses"),
+        terminated=bool(row["terminated"]),
+        truncated=bool(row["truncated"]),
+        source=row["source"],
+        purpose=row["purpose"],
+        metadata=json.loads(row["metadata"] or "{}"),
+    )

@@ -1,0 +1,80 @@
+"""URDF text generated from a RobotModel, cached per design (the simulation loads the file)."""
+
+from __future__ import annotations
+
+import hashlib
+import tempfile
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from coadapt_lab.files import atomic_write_bytes
+from coadapt_lab.resources import robot_description_path
+from coadapt_lab.robot import Link, RobotModel, Shape
+
+
+def _urdf_name(name: str) -> str:
+    return name.replace("/", "_")
+
+
+def _origin(xyz: tuple[float, ...], rpy: tuple[float, ...] = (0.0, 0.0, 0.0)) -> str:
+    return f'<origin xyz="{" ".join(f"{v:.9g}" for v in xyz)}" rpy="{" ".join(f"{v:.9g}" for v in rpy)}"/>'
+
+
+def _geometry(shape: Shape) -> tuple[str, tuple[float, ...]]:
+    """URDF geometry and the rpy that turns URDF's z-axis cylinders onto our x axis."""
+    if shape.kind == "box":
+        return f'<box size="{" ".join(f"{v:.9g}" for v in shape.size)}"/>', shape.rpy
+    if shape.kind == "cylinder":
+        radius, length = shape.size
+        roll, pitch, yaw = shape.rpy
+        # A URDF cylinder runs along z; pitch it by pi/2 onto x, then apply the shape's yaw.
+        return f'<cylinder radius="{radius:.9g}" length="{length:.9g}"/>', (roll, 1.5707963267948966, yaw)
+    return f'<sphere radius="{shape.size[0]:.9g}"/>', shape.rpy
+
+
+def _link_xml(link: Link) -> str:
+    inertial = link.inertial
+    i = inertial.inertia
+    parts = [f"  <link name={quoteattr(_urdf_name(link.name))}>"]
+    parts.append(
+        f'    <inertial>{_origin(inertial.com)}<mass value="{inertial.mass:.9g}"/>'
+        f'<inertia ixx="{i[0, 0]:.9g}" ixy="{i[0, 1]:.9g}" ixz="{i[0, 2]:.9g}" '
+        f'iyy="{i[1, 1]:.9g}" iyz="{i[1, 2]:.9g}" izz="{i[2, 2]:.9g}"/></inertial>'
+    )
+    for shape in link.shapes:
+        geometry, rpy = _geometry(shape)
+        body = f"{_origin(shape.origin, rpy)}<geometry>{geometry}</geometry>"
+        parts.append(f"    <visual>{body}</visual>")
+        if shape.collides:
+            parts.append(f"    <collision>{body}</collision>")
+    parts.append("  </link>")
+    return "\n".join(parts)
+
+
+def urdf_text(model: RobotModel) -> str:
+    lines = ['<?xml version="1.0"?>', f"<robot name={quoteattr(model.robot)}>"]
+    lines += [_link_xml(link) for link in model.links]
+    for joint in model.joints:
+        lines.append(
+            f'  <joint name={quoteattr(_urdf_name(joint.name))} type="revolute">'
+            f"<parent link={quoteattr(_urdf_name(joint.parent))}/>"
+            f"<child link={quoteattr(_urdf_name(joint.child))}/>"
+            f"{_origin(joint.origin_xyz, (0.0, 0.0, joint.origin_yaw))}"
+            f'<axis xyz="{" ".join(f"{v:.9g}" for v in joint.axis)}"/>'
+            f'<limit lower="{joint.lower:.9g}" upper="{joint.upper:.9g}" '
+            f'effort="{joint.actuator.peak_torque:.9g}" velocity="{joint.actuator.max_speed:.9g}"/>'
+            "</joint>"
+        )
+    lines.append("</robot>")
+    return "\n".join(lines) + "\n"
+
+
+def urdf_path(model: RobotModel, cache_dir: Path | None = None) -> Path:
+    """The URDF file of this design, written once into a cache keyed by design and description."""
+    text = urdf_text(model)
+    key = hashlib.sha256(text.encode() + robot_description_path(model.robot).read_bytes()).hexdigest()[:16]
+    folder = cache_dir or Path(tempfile.gettempdir()) / "coadapt-lab-urdf"
+    path = folder / f"{model.robot}-{key}.urdf"
+    if not path.exists():
+        atomic_write_bytes(path, text.encode())
+    return path

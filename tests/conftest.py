@@ -1,0 +1,44 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from coadapt_lab.designs import DesignSpace
+from coadapt_lab.project import init_project
+
+
+@pytest.fixture(scope="session")
+def space() -> DesignSpace:
+    return DesignSpace.for_robot("daisy")
+
+
+@pytest.fixture
+def project(tmp_path: Path):
+    with init_project(tmp_path / "lab", robot="daisy", seed=3, preset="quick") as opened:
+        yield opened
+
+
+def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run the real console entry point in a subprocess, as a user would."""
+    full_env = {k: v for k, v in os.environ.items() if k != "COADAPT_PROJECT"}
+    full_env.update({"NO_COLOR": "1", **(env or {})})
+    return subprocess.run(
+        [sys.executable, "-c", "from coadapt_lab.cli import main; main()", *args],
+        cwd=cwd,
+        env=full_env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def assert_user_error(result: subprocess.CompletedProcess, *needles: str) -> None:
+    """Exit 1, exactly one line on stderr, no traceback, and the line says what is wrong."""
+    assert result.returncode == 1, (result.returncode, result.stdout, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    for needle in needles:
+        assert needle in lines[0], lines[0]

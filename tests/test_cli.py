@@ -1,0 +1,119 @@
+import hashlib
+import json
+from pathlib import Path
+
+from conftest import assert_user_error, run_cli
+
+
+def snapshot(root: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and not p.name.endswith(("-wal", "-shm")) and p.name != ".coadapt.lock"
+    }
+
+
+def test_init_then_status_json_is_the_documented_object(tmp_path):
+    assert run_cli("init", str(tmp_path / "lab"), "--seed", "4", "--preset", "quick").returncode == 0
+    result = run_cli("design", "add", "--param", "front_upper=0.4", "-p", str(tmp_path / "lab"))
+    assert result.returncode == 0, result.stderr
+    status = json.loads(run_cli("status", "--json", "-p", str(tmp_path / "lab")).stdout)
+    assert status["robot"] == "daisy" and status["seed"] == 4 and status["preset"] == "quick"
+    assert status["current_design"] == 1
+    (design,) = status["designs"]
+    assert design["label"] == "design-0001" and design["origin"] == "manual"
+    assert design["params"]["front_upper"] == 0.4 and design["episodes"] == 0
+    assert status["totals"] == {"designs": 1, "episodes": 0, "transitions": 0, "checkpoints": 0}
+
+
+def test_status_finds_the_project_from_a_subdirectory(tmp_path):
+    run_cli("init", str(tmp_path / "lab"))
+    result = run_cli("status", "--json", cwd=tmp_path / "lab" / "parts")
+    assert json.loads(result.stdout)["project"] == str((tmp_path / "lab").resolve())
+
+
+def test_design_show_prints_millimetres(tmp_path):
+    run_cli("init", str(tmp_path / "lab"))
+    run_cli("design", "add", "--param", "rear_lower=0.2", "-p", str(tmp_path / "lab"))
+    result = run_cli("design", "show", "1", "-p", str(tmp_path / "lab"))
+    assert result.returncode == 0 and "200.0 mm" in result.stdout
+
+
+def test_version_and_help():
+    assert run_cli("--version").stdout.startswith("coadapt-lab ")
+    assert "next" in run_cli("--help").stdout or run_cli("--help").returncode == 0
+
+
+def test_outside_a_project(tmp_path):
+    assert_user_error(run_cli("status", cwd=tmp_path), "not inside a coadapt-lab project")
+
+
+def test_init_on_an_existing_project_changes_nothing(tmp_path):
+    run_cli("init", str(tmp_path / "lab"))
+    before = snapshot(tmp_path / "lab")
+    assert_user_error(run_cli("init", str(tmp_path / "lab")), "already a coadapt-lab project")
+    assert snapshot(tmp_path / "lab") == before
+
+
+def test_init_on_a_non_empty_directory(tmp_path):
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "x").write_text("x")
+    assert_user_error(run_cli("init", str(tmp_path / "d")), "not an empty directory")
+
+
+def test_unknown_robot(tmp_path):
+    assert_user_error(run_cli("init", str(tmp_path / "lab"), "--robot", "spot"), "unknown robot 'spot'")
+    assert not (tmp_path / "lab").exists()
+
+
+def test_malformed_config_names_key_and_line(tmp_path):
+    run_cli("init", str(tmp_path / "lab"))
+    config = tmp_path / "lab" / "coadapt.toml"
+    lines = config.read_text().splitlines()
+    index = next(i for i, line in enumerate(lines) if line.startswith("gamma"))
+    lines[index] = "gamma = 'high'"
+    config.write_text("\n".join(lines) + "\n")
+    assert_user_error(
+        run_cli("status", "-p", str(tmp_path / "lab")), f"coadapt.toml:{index + 1}", "sac.gamma"
+    )
+
+
+def test_bad_designs_are_rejected_and_nothing_is_written(tmp_path):
+    run_cli("init", str(tmp_path / "lab"))
+    lab = str(tmp_path / "lab")
+    before = snapshot(tmp_path / "lab")
+    assert_user_error(run_cli("design", "add", "--param", "front_upper=nan", "-p", lab), "front_upper")
+    assert_user_error(
+        run_cli("design", "add", "--param", "front_upper=0.9", "-p", lab), "front_upper = 0.9", "[0.12, 0.5]"
+    )
+    (tmp_path / "short.json").write_text(json.dumps({"front_upper": 0.3}))
+    assert_user_error(
+        run_cli("design", "add", "--json", str(tmp_path / "short.json"), "-p", lab), "short.json"
+    )
+    assert snapshot(tmp_path / "lab") == before
+
+
+def test_a_locked_project_refuses_a_writer(tmp_path):
+    import subprocess
+    import sys
+
+    run_cli("init", str(tmp_path / "lab"))
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from coadapt_lab.project import open_project\n"
+            "p = open_project(sys.argv[1])\n"
+            "with p.lock():\n    print('locked', flush=True); time.sleep(30)",
+            str(tmp_path / "lab"),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        result = run_cli("design", "add", "--param", "front_upper=0.3", "-p", str(tmp_path / "lab"))
+        assert_user_error(result, f"project is locked by PID {holder.pid}")
+    finally:
+        holder.kill()
+        holder.wait()

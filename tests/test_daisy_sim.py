@@ -1,0 +1,147 @@
+"""Physical plausibility of the simulated Daisy: these protect everything downstream."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from coadapt_lab.adapters.checker import check_adapter
+from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.adapters.registry import available_adapters, load_adapter
+from coadapt_lab.config import SimConfig
+from coadapt_lab.designs import DesignSpace
+from coadapt_lab.errors import AdapterError, InvalidDesign
+from coadapt_lab.gaits import tripod_action
+from coadapt_lab.tasks import heading
+
+SPACE = DesignSpace.for_robot("daisy")
+STAND_MIN_HEIGHT = 0.2  # m: the stock design stands with its chassis centre above this
+UPRIGHT_TOLERANCE = 0.1  # rad of roll and pitch
+
+
+@pytest.fixture(scope="module")
+def sim():
+    adapter = DaisySimAdapter()
+    yield adapter
+    adapter.close()
+
+
+def rollout(sim, design, steps, policy):
+    sim.mount(design)
+    observation, info = sim.reset(0)
+    poses, observations, torques = [info["base_pose"]], [observation], []
+    for t in range(steps):
+        observation, info = sim.step(policy(t))
+        poses.append(info["base_pose"])
+        observations.append(observation)
+        torques.append(info["joint_torques"])
+        if info["terminated"]:
+            break
+    return np.array(poses), np.array(observations), np.array(torques)
+
+
+def test_the_stock_design_stands_for_five_seconds_on_the_zero_action(sim):
+    poses, observations, _ = rollout(sim, SPACE.original(), 100, lambda t: np.zeros(18))
+    assert len(poses) == 101, "terminated while standing"
+    assert observations[-1, 42] > STAND_MIN_HEIGHT
+    assert np.all(np.abs(observations[-1, 39:41]) < UPRIGHT_TOLERANCE)
+
+
+DESIGNS_THAT_WALK = {
+    "original": {},
+    "short legs": {k: 0.25 for k in SPACE.names if k.endswith(("upper", "lower"))},
+    "long lower legs": {k: 0.4 for k in SPACE.names if k.endswith("lower")},
+}
+
+
+@pytest.mark.parametrize("name", DESIGNS_THAT_WALK)
+def test_a_scripted_tripod_gait_walks_forward_for_ten_seconds(sim, name):
+    design = SPACE.from_mapping(DESIGNS_THAT_WALK[name], base=SPACE.original())
+    poses, _, torques = rollout(sim, design, 200, lambda t: tripod_action(t, 20.0))
+    assert len(poses) == 201, "terminated while walking"
+    assert sim.task.rewards(poses).sum() > 0
+    assert (poses[-1, :3] - poses[0, :3]) @ heading(poses[0, 3:7]) > 0.3
+    assert np.all(np.abs(torques) <= sim.model.max_torques * (1 + 1e-6))
+
+
+@pytest.mark.parametrize("corner", ["low", "high", "mixed"])
+def test_designs_at_the_bounds_simulate_ten_seconds_without_exploding(corner):
+    values = {
+        "low": SPACE.low,
+        "high": SPACE.high,
+        "mixed": np.where(np.arange(9) % 2, SPACE.low, SPACE.high),
+    }
+    sim = DaisySimAdapter(SimConfig(terminate_on_flip=False, terminate_on_chassis_contact=False))
+    rng = np.random.default_rng(0)
+    _, observations, _ = rollout(sim, SPACE.validate(values[corner]), 200, lambda t: rng.uniform(-1, 1, 18))
+    sim.close()
+    assert len(observations) == 201 and np.all(np.isfinite(observations))
+    assert np.all(np.abs(observations[:, 18:36]) < 50), "joint speeds blew up"
+
+
+ACTIONS = np.random.default_rng(7).uniform(-1, 1, (40, 18))
+
+
+def test_same_seed_design_and_actions_give_the_identical_trajectory():
+    design = SPACE.from_mapping({"middle_upper": 0.2}, base=SPACE.original())
+    runs = []
+    for _ in range(2):
+        sim = DaisySimAdapter()
+        runs.append(rollout(sim, design, 40, ACTIONS.__getitem__)[1])
+        sim.close()
+    assert np.array_equal(runs[0], runs[1])
+
+
+def test_model_mass_and_lengths_match_pybullet(sim):
+    design = SPACE.from_mapping({"front_upper": 0.45, "rear_lower": 0.15}, base=SPACE.original())
+    sim.mount(design)
+    sim.reset(0)
+    assert sim.total_mass() == pytest.approx(sim.model.total_mass, rel=1e-9)
+    frames = sim.link_world_frames()
+    model_frames = sim.model.forward_kinematics(
+        np.array([s[0] for s in sim._client.getJointStates(sim._body, sim._joint_ids)]),
+        np.array(sum(map(list, sim._client.getBasePositionAndOrientation(sim._body)), [])),
+    )
+    for name, frame in frames.items():
+        np.testing.assert_allclose(frame, model_frames[name], atol=1e-6)
+    upper = frames["leg1/lower"][:3, 3] - frames["leg1/upper"][:3, 3]
+    assert np.linalg.norm(upper) == pytest.approx(0.45, abs=1e-6)
+
+
+def test_bad_input_gets_a_clear_error(sim):
+    sim.close()
+    fresh = DaisySimAdapter()
+    with pytest.raises(AdapterError, match="before mount"):
+        fresh.reset(0)
+    fresh.mount(SPACE.original())
+    with pytest.raises(AdapterError, match="step\\(\\) before reset"):
+        fresh.step(np.zeros(18))
+    fresh.reset(0)
+    with pytest.raises(AdapterError, match="shape \\(18,\\)"):
+        fresh.step(np.zeros(17))
+    with pytest.raises(AdapterError, match="NaN"):
+        fresh.step(np.full(18, np.nan))
+    _, info = fresh.step(np.full(18, 3.0))
+    assert info["n_clipped"] == 18
+    with pytest.raises(InvalidDesign):
+        fresh.mount(SPACE.original().__class__(SPACE, (0.9,) * 9))
+    with pytest.raises(AdapterError, match="unknown adapter 'mars-rover'"):
+        load_adapter("mars-rover")
+    fresh.close()
+
+
+def test_the_sim_passes_the_adapter_conformance_check():
+    assert "daisy-sim" in available_adapters()
+    adapter = load_adapter("daisy-sim")
+    check_adapter(adapter, SPACE.original())
+    adapter.close()
+
+
+def test_the_gymnasium_environment_passes_check_env():
+    import coadapt_lab.sim  # noqa: F401  (registers the id)
+
+    env = gym.make("coadapt/DaisyHexapod-v0", design={"front_upper": 0.3})
+    check_env(env.unwrapped, skip_render_check=True)
+    observation, _ = env.reset(seed=0, options={"design": {"rear_lower": 0.2}})
+    assert observation.shape == (43,)
+    env.close()

@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+import yourdfpy
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coadapt_lab.designs import DesignSpace
+from coadapt_lab.robot import RobotModel
+from coadapt_lab.urdf import urdf_path, urdf_text
+
+SPACE = DesignSpace.for_robot("daisy")
+designs = st.tuples(*[st.floats(p.low, p.high) for p in SPACE.parameters]).map(SPACE.validate)
+
+
+@given(designs)
+@settings(max_examples=20, deadline=None)
+def test_segment_lengths_come_from_the_design(design):
+    model = RobotModel(design)
+    for leg, leg_design in zip(model.leg_specs, design.legs()):
+        assert model.link(f"{leg['name']}/upper").length == leg_design.upper
+        assert model.link(f"{leg['name']}/lower").length == leg_design.lower
+        frames = model.forward_kinematics(np.zeros(18))
+        elbow_to_foot = frames[f"{leg['name']}/foot"][:3, 3] - frames[f"{leg['name']}/lower"][:3, 3]
+        assert np.linalg.norm(elbow_to_foot) == pytest.approx(leg_design.lower, abs=1e-9)
+
+
+@given(designs)
+@settings(max_examples=10, deadline=None)
+def test_base_range_is_offset_by_the_design(design):
+    model = RobotModel(design)
+    bases = [j for j in model.joints if j.name.endswith("/base")]
+    for joint, leg in zip(bases, design.legs()):
+        assert joint.lower == pytest.approx(-0.35 + leg.base_offset)
+        assert joint.upper == pytest.approx(0.35 + leg.base_offset)
+
+
+def test_actions_map_zero_to_stand_and_ends_to_limits():
+    model = RobotModel(SPACE.original())
+    np.testing.assert_allclose(model.action_to_positions(np.zeros(18)), model.stand_pose)
+    np.testing.assert_allclose(model.action_to_positions(np.ones(18)), model.upper_limits)
+    np.testing.assert_allclose(model.action_to_positions(-np.ones(18)), model.lower_limits)
+    a = np.random.default_rng(0).uniform(-1, 1, 18)
+    np.testing.assert_allclose(model.positions_to_action(model.action_to_positions(a)), a, atol=1e-9)
+
+
+def test_left_and_right_legs_are_mirror_images():
+    model = RobotModel(SPACE.original())
+    q = model.action_to_positions(np.random.default_rng(1).uniform(-1, 1, 18))
+    for leg in range(3):  # give each right leg its left partner's joint angles
+        q[3 * (2 * leg + 1) : 3 * (2 * leg + 2)] = q[3 * 2 * leg : 3 * (2 * leg + 1)]
+    frames = model.forward_kinematics(q)
+    for left, right in (("leg1", "leg2"), ("leg3", "leg4"), ("leg5", "leg6")):
+        a, b = frames[f"{left}/foot"][:3, 3], frames[f"{right}/foot"][:3, 3]
+        np.testing.assert_allclose(a * [1, -1, 1], b, atol=1e-12)
+
+
+def test_urdf_is_accepted_by_an_independent_parser_with_the_same_lengths():
+    design = SPACE.from_mapping({"front_upper": 0.41, "rear_lower": 0.17}, base=SPACE.original())
+    model = RobotModel(design)
+    urdf = yourdfpy.URDF.load(str(urdf_path(model)), load_meshes=False)
+    assert len(urdf.robot.links) == len(model.links) and len(urdf.robot.joints) == 18
+    elbow = urdf.joint_map["leg1_elbow"]
+    assert elbow.origin[0, 3] == pytest.approx(0.41, abs=1e-6)
+    mass = sum(link.inertial.mass for link in urdf.robot.links)
+    assert mass == pytest.approx(model.total_mass, rel=1e-6)
+
+
+def test_urdf_is_cached_per_design(tmp_path):
+    a = RobotModel(SPACE.original())
+    b = RobotModel(SPACE.from_mapping({"front_upper": 0.2}, base=SPACE.original()))
+    assert urdf_path(a, tmp_path) == urdf_path(a, tmp_path)
+    assert urdf_path(a, tmp_path) != urdf_path(b, tmp_path)
+    assert urdf_path(a, tmp_path).read_text() == urdf_text(a)
