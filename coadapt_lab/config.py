@@ -45,6 +45,9 @@ class ScheduleConfig:
     individual_updates_per_episode: int = 1000
     population_updates_per_episode: int = 250
     population_policy_episodes: int = 3  # first episodes of a new design act with the pop. policy
+    population_training_after_designs: int = 3  # pop. nets train once this many designs came
+    # before the current one (the official code's design_counter > 3), so the first exploitation
+    # after the five initial designs already has a trained population critic
     population_batch_fraction: float = 0.1  # share of an individual batch from the pop. buffer
     individual_buffer_capacity: int = 1_000_000  # transitions
     population_buffer_capacity: int = 10_000_000  # transitions

@@ -271,22 +271,24 @@ class Store:
         ]
 
     def episode(self, episode_id: int) -> Episode:
+        return self.episode_with_design(episode_id)[1]
+
+    def episode_with_design(self, episode_id: int) -> tuple[int, Episode]:
         rows = list(self.db.query("select * from episodes where id = ?", [episode_id]))
         if not rows:
             raise NotFound(f"{episode_label(episode_id)} does not exist")
-        return _episode_from_row(rows[0])
+        return rows[0]["design_id"], _episode_from_row(rows[0])
 
     def iter_episode_arrays(
-        self, columns: tuple[str, ...], purpose: str = "train", newest_first: bool = False
-    ) -> Iterator[tuple[int, int, dict[str, np.ndarray]]]:
-        """(episode id, design id, {column: array}) for every episode of a purpose, fast."""
-        order = "desc" if newest_first else "asc"
+        self, columns: tuple[str, ...], purpose: str = "train"
+    ) -> Iterator[tuple[int, int, bool, dict[str, np.ndarray]]]:
+        """(episode id, design id, terminated, {column: array}) per episode of a purpose, fast."""
         cols = ", ".join(columns)
-        sql = f"select id, design_id, arrays, {cols} from episodes where purpose = ? order by id {order}"
+        sql = f"select id, design_id, terminated, arrays, {cols} from episodes where purpose = ? order by id"
         for row in self.db.execute(sql, [purpose]):
-            layout = json.loads(row[2])
-            arrays = {name: _decode(row[3 + i], layout[name]) for i, name in enumerate(columns)}
-            yield row[0], row[1], arrays
+            layout = json.loads(row[3])
+            arrays = {name: _decode(row[4 + i], layout[name]) for i, name in enumerate(columns)}
+            yield row[0], row[1], bool(row[2]), arrays
 
     def counts(self) -> dict[int, tuple[int, int, float | None]]:
         """design id -> (train episodes, transitions, best return) over all episodes."""

@@ -1,0 +1,131 @@
+"""The learner of a project: replay data rebuilt from the store, the agent, its checkpoints.
+
+Each stored training episode gets one training round (the schedule's individual and population
+updates) followed by a checkpoint. A checkpoint records the last episode it trained on, so on
+open any episode stored after it (a kill during training, an import with --no-train) is trained
+on in order: resuming gives the same networks as never stopping.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from coadapt_lab.learn.agent import CoadaptationAgent
+from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
+from coadapt_lab.learn.checkpoints import load_latest, save_checkpoint
+from coadapt_lab.project import Project
+
+Progress = Callable[[int, int], None]  # (done, total)
+
+
+class Learner:
+    def __init__(self, project: Project, n_obs: int, n_act: int):
+        self.project = project
+        config = project.config
+        self.schedule = config.schedule
+        self.agent = CoadaptationAgent(
+            n_obs, n_act, project.design_space.dim, config.sac, config.schedule, project.seed
+        )
+        self.replay = ReplayData(n_obs, n_act, {})
+        self.last_trained_episode = 0
+        self.episode_design: dict[int, int] = {}  # training episode id -> design id, in id order
+        for row in project.store.designs():
+            self.replay.set_design(row.id, self.scaled_design(row.id))
+        for episode_id, design_id, terminated, arrays in project.store.iter_episode_arrays(
+            ("observations", "actions", "rewards")
+        ):
+            self._add(episode_id, design_id, arrays, terminated)
+        found = load_latest(project.store, project.networks_dir)
+        if found is not None:
+            row, state = found
+            self.agent.load_state_dict(state)
+            self.last_trained_episode = row["after_episode_id"] or 0
+
+    @classmethod
+    def open(cls, project: Project) -> Learner:
+        """The learner for a project's robot (observation and action sizes from its stored data or
+        the robot description)."""
+        from coadapt_lab.robot import RobotModel
+
+        n_joints = RobotModel(project.design_space.original(), project.config.project.robot).n_joints
+        return cls(project, n_obs=2 * n_joints + 7, n_act=n_joints)
+
+    # data --------------------------------------------------------------------------------
+    def scaled_design(self, design_id: int) -> np.ndarray:
+        row = self.project.store.design(design_id)
+        design = self.project.design_space.from_mapping(row.effective_params)
+        return self.project.design_space.to_unit(design.vector).astype(np.float32)
+
+    def _add(self, episode_id: int, design_id: int, arrays: dict[str, np.ndarray], terminated: bool) -> None:
+        self.replay.add(
+            EpisodeArrays(
+                design_id=design_id,
+                observations=arrays["observations"],
+                actions=arrays["actions"],
+                rewards=arrays["rewards"],
+                terminated=terminated,
+            )
+        )
+        self.episode_design[episode_id] = design_id
+
+    def untrained_episodes(self) -> list[int]:
+        return [e for e in self.episode_design if e > self.last_trained_episode]
+
+    # training ----------------------------------------------------------------------------
+    def _population_trains(self, design_id: int) -> bool:
+        """Population networks train once enough designs came before this one."""
+        earlier = {d for d in self.episode_design.values() if d != design_id}
+        return len(earlier) >= self.schedule.population_training_after_designs
+
+    def train_round(self, episode_id: int, progress: Progress | None = None) -> dict[str, float]:
+        """The schedule's updates for one stored episode, then a checkpoint."""
+        design_id = self.episode_design[episode_id]
+        if self.agent.design_id != design_id:
+            self.replay.set_design(design_id, self.scaled_design(design_id))
+            self.agent.activate_design(design_id)
+        n_ind = self.schedule.individual_updates_per_episode
+        n_pop = self.schedule.population_updates_per_episode if self._population_trains(design_id) else 0
+        metrics = self.agent.train(self.replay, n_ind, n_pop)
+        self.agent.episodes_trained += 1
+        self.last_trained_episode = episode_id
+        self.checkpoint(episode_id)
+        if progress:
+            progress(1, 1)
+        return metrics
+
+    def catch_up(self, progress: Progress | None = None) -> int:
+        """Train on every stored episode that has not had its round yet; returns how many."""
+        pending = self.untrained_episodes()
+        for done, episode_id in enumerate(pending, start=1):
+            self.train_round(episode_id)
+            if progress:
+                progress(done, len(pending))
+        return len(pending)
+
+    def extra_updates(self, n_updates: int) -> dict[str, float]:
+        """`coadapt-lab train --updates K`: K more individual and population updates."""
+        if self.agent.design_id is None:
+            return {}
+        metrics = self.agent.train(self.replay, n_updates, n_updates)
+        self.checkpoint(self.last_trained_episode or None)
+        return metrics
+
+    def add_stored_episode(self, episode_id: int) -> None:
+        """Append an episode just stored (the buffers grow without a rebuild)."""
+        design_id, episode = self.project.store.episode_with_design(episode_id)
+        self.replay.set_design(design_id, self.scaled_design(design_id))
+        self._add(episode_id, design_id, episode.arrays(), episode.terminated)
+
+    def checkpoint(self, after_episode_id: int | None) -> None:
+        total = self.agent.population.n_updates + self.agent.individual.n_updates
+        save_checkpoint(
+            self.project.store,
+            self.project.networks_dir,
+            self.agent.state_dict(),
+            self.agent.design_id,
+            after_episode_id,
+            total,
+            self.schedule.checkpoints_keep,
+        )

@@ -1,0 +1,117 @@
+"""Soft Actor-Critic (Haarnoja et al. 2018), one update in the order of the maths (CleanRL style)."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+from coadapt_lab.config import SACConfig
+from coadapt_lab.learn.networks import Actor, TwinCritic
+
+
+@dataclass(frozen=True)
+class Batch:
+    """One minibatch; every input already holds the scaled design."""
+
+    obs: torch.Tensor  # (B, n_obs + d) float32
+    actions: torch.Tensor  # (B, n_act)
+    rewards: torch.Tensor  # (B, 1)
+    next_obs: torch.Tensor  # (B, n_obs + d)
+    dones: torch.Tensor  # (B, 1) 1.0 where the task terminated (no bootstrap)
+
+
+class SAC:
+    """Actor, twin critics with Polyak-averaged targets, and the entropy temperature alpha."""
+
+    def __init__(self, n_in: int, n_act: int, config: SACConfig, generator: torch.Generator):
+        self.config = config
+        self.generator = generator
+        self.actor = Actor(n_in, n_act, config.n_hidden_layers, config.hidden_size)
+        self.qf = TwinCritic(n_in + n_act, config.n_hidden_layers, config.hidden_size)
+        self.qf_target = copy.deepcopy(self.qf).requires_grad_(False)
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
+        self.q_optimizer = torch.optim.Adam(self.qf.parameters(), lr=config.lr)
+        self.target_entropy = -float(n_act)
+        self.log_alpha = torch.tensor([float(torch.tensor(config.alpha).log())], requires_grad=True)
+        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=config.lr)
+        self.n_updates = 0
+
+    @property
+    def alpha(self) -> torch.Tensor:
+        return self.log_alpha.detach().exp()
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        cfg = self.config
+        alpha = self.alpha
+        # 1. target: r + gamma * (1 - done) * (min_i Q_target_i(s', a') - alpha * log pi(a'|s'))
+        with torch.no_grad():
+            next_actions, next_log_pi = self.actor.sample(batch.next_obs, self.generator)
+            qf_next_target = self.qf_target(torch.cat([batch.next_obs, next_actions], -1))
+            min_qf_next = qf_next_target.min(0).values - alpha * next_log_pi
+            next_q_value = batch.rewards + cfg.gamma * (1.0 - batch.dones) * min_qf_next
+
+        # 2. critic loss: both critics regress on the same target, in one batched pass
+        qf_values = self.qf(torch.cat([batch.obs, batch.actions], -1))
+        qf_loss = (qf_values - next_q_value).pow(2).mean(dim=(1, 2)).sum()
+        self.q_optimizer.zero_grad(set_to_none=True)
+        qf_loss.backward()
+        self.q_optimizer.step()
+
+        # 3. actor loss: alpha * log pi(a|s) - min_i Q_i(s, a), a ~ pi(.|s); critic weights held
+        actions, log_pi = self.actor.sample(batch.obs, self.generator)
+        qf_pi = self.qf(torch.cat([batch.obs, actions], -1), detach_params=True).min(0).values
+        actor_loss = (alpha * log_pi - qf_pi).mean()
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_optimizer.step()
+
+        # 4. temperature loss (only with automatic entropy tuning)
+        if cfg.auto_alpha:
+            alpha_loss = -(self.log_alpha.exp() * (log_pi.detach() + self.target_entropy)).mean()
+            self.alpha_optimizer.zero_grad(set_to_none=True)
+            alpha_loss.backward()
+            self.alpha_optimizer.step()
+
+        # 5. Polyak update of the target critics
+        with torch.no_grad():
+            torch._foreach_lerp_(list(self.qf_target.parameters()), list(self.qf.parameters()), cfg.tau)
+        self.n_updates += 1
+        return {"qf_loss": qf_loss.item(), "actor_loss": actor_loss.item(), "alpha": alpha.item()}
+
+    def copy_from(self, other: SAC) -> None:
+        """Take another learner's weights (population -> individual) with fresh optimiser state."""
+        self.actor.load_state_dict(other.actor.state_dict())
+        self.qf.load_state_dict(other.qf.state_dict())
+        self.qf_target.load_state_dict(other.qf_target.state_dict())
+        with torch.no_grad():
+            self.log_alpha.copy_(other.log_alpha)
+        cfg = self.config
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr)
+        self.q_optimizer = torch.optim.Adam(self.qf.parameters(), lr=cfg.lr)
+        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=cfg.lr)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "actor": self.actor.state_dict(),
+            "qf": self.qf.state_dict(),
+            "qf_target": self.qf_target.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "q_optimizer": self.q_optimizer.state_dict(),
+            "alpha_optimizer": self.alpha_optimizer.state_dict(),
+            "n_updates": self.n_updates,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.qf.load_state_dict(state["qf"])
+        self.qf_target.load_state_dict(state["qf_target"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.q_optimizer.load_state_dict(state["q_optimizer"])
+        self.alpha_optimizer.load_state_dict(state["alpha_optimizer"])
+        self.n_updates = int(state["n_updates"])
