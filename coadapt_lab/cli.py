@@ -227,6 +227,62 @@ def design_abandon(
     out.print(f"design-{design_id:04d} marked {status_name}")
 
 
+@contextmanager
+def progress_bar(description: str, quiet: bool) -> Iterator[Any]:
+    """A rich progress bar on stderr; silent under --json or when stderr is not a terminal."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=err,
+        disable=quiet or not err.is_terminal,
+        transient=False,
+    ) as progress:
+        task = progress.add_task(description, total=None)
+
+        def update(done: int, total: int) -> None:
+            progress.update(task, completed=done, total=total)
+
+        yield update
+
+
+@app.command()
+def train(
+    updates: Annotated[
+        int, typer.Option(help="Extra individual and population updates after catching up.")
+    ] = 0,
+    project: ProjectOption = None,
+    wait: WaitOption = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Train on what is stored: every episode not yet trained on gets its round of updates
+    (after an import with --no-train), then --updates K more of each network."""
+    from coadapt_lab.learn.learner import Learner
+
+    with writing(project, wait) as opened, progress_bar("training", as_json) as update:
+        learner = Learner.open(opened)
+        n_rounds = learner.catch_up(update)
+        metrics = learner.extra_updates(updates) if updates else {}
+        opened.store.log_event("train", f"{n_rounds} rounds, {updates} extra updates", metrics)
+        result = {
+            "rounds": n_rounds,
+            "extra_updates": updates,
+            "population_updates": learner.agent.population.n_updates,
+            "individual_updates": learner.agent.individual.n_updates,
+            "metrics": metrics,
+        }
+    if as_json:
+        print_json(result)
+    else:
+        out.print(
+            f"trained {n_rounds} episode rounds and {updates} extra updates; population "
+            f"{result['population_updates']}, individual {result['individual_updates']} updates in all"
+        )
+
+
 @app.command()
 def adapters(as_json: JsonOption = False) -> None:
     """List the hardware adapters installed (entry-point group coadapt_lab.adapters)."""
@@ -244,6 +300,9 @@ def adapters(as_json: JsonOption = False) -> None:
 
 def main() -> None:
     """Console-script entry point: map LabError to one stderr line and exit code 1."""
+    import logging
+
+    logging.basicConfig(format="warning: %(message)s", level=logging.WARNING, stream=sys.stderr)
     try:
         app()
     except LabError as exc:

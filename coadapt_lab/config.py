@@ -35,6 +35,7 @@ class SACConfig:
     tau: float = 0.005  # Polyak factor of the target networks
     alpha: float = 0.01  # entropy temperature (fixed unless auto_alpha)
     auto_alpha: bool = False  # tune alpha towards target entropy -|A|
+    matmul_precision: str = "auto"  # auto (bf16 where the CPU has AMX) | float32 | bfloat16
 
 
 @dataclass(frozen=True)
@@ -241,8 +242,10 @@ def _check_values(config: Config, path: Path, text: str) -> None:
 
     if config.project.preset not in PRESETS:
         fail("project", "preset", " or ".join(PRESETS))
+    if config.sac.matmul_precision not in ("auto", "float32", "bfloat16"):
+        fail("sac", "matmul_precision", "auto, float32 or bfloat16")
     for f in fields(SACConfig):
-        if f.name != "auto_alpha" and getattr(config.sac, f.name) <= 0:
+        if f.type in ("int", "float") and getattr(config.sac, f.name) <= 0:
             fail("sac", f.name, "a positive number")
     if not 0 < config.sac.gamma < 1:
         fail("sac", "gamma", "a number in (0, 1)")

@@ -117,3 +117,36 @@ def test_a_locked_project_refuses_a_writer(tmp_path):
     finally:
         holder.kill()
         holder.wait()
+
+
+def test_train_catches_up_on_stored_episodes(tmp_path):
+    import numpy as np
+
+    from coadapt_lab.episodes import Episode
+    from coadapt_lab.project import open_project, start_design
+
+    run_cli("init", str(tmp_path / "lab"), "--preset", "quick")
+    config = tmp_path / "lab" / "coadapt.toml"
+    text = config.read_text().replace("hidden_size = 200", "hidden_size = 16")
+    config.write_text(text.replace("batch_size = 256", "batch_size = 8"))
+    with open_project(tmp_path / "lab") as project:
+        design_id = start_design(project, project.design_space.original().as_dict(), "initial")
+        rng = np.random.default_rng(0)
+        for _ in range(2):
+            project.store.add_episode(
+                design_id,
+                Episode(
+                    rng.normal(size=(6, 43)).astype(np.float32),
+                    rng.uniform(-1, 1, (5, 18)).astype(np.float32),
+                    rng.normal(size=5).astype(np.float32),
+                    False,
+                    True,
+                ),
+            )
+    result = run_cli("train", "--updates", "3", "--json", "-p", str(tmp_path / "lab"))
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    per_episode = 60  # the quick preset's individual updates per episode
+    assert report["rounds"] == 2 and report["individual_updates"] == 2 * per_episode + 3
+    again = json.loads(run_cli("train", "--json", "-p", str(tmp_path / "lab")).stdout)
+    assert again["rounds"] == 0

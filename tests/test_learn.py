@@ -1,5 +1,7 @@
 """The learner: SAC learns, the critic tells designs apart, buffers rebuild, resume is exact."""
 
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -17,10 +19,11 @@ PENDULUM_TARGET = -400.0  # mean return of the last 5 episodes; a random policy 
 SMALL_SAC = SACConfig(n_hidden_layers=2, hidden_size=64, batch_size=128, lr=1e-3, alpha=0.05, auto_alpha=True)
 
 
-def test_sac_learns_pendulum_within_a_small_budget():
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+def test_sac_learns_pendulum_within_a_small_budget(precision):
     torch.manual_seed(0)
     generator = torch.Generator().manual_seed(0)
-    sac = SAC(3, 1, SMALL_SAC, generator)
+    sac = SAC(3, 1, replace(SMALL_SAC, matmul_precision=precision), generator)
     replay = ReplayData(3, 1, {0: np.zeros(0, np.float32)})
     env = gym.make("Pendulum-v1")
     rng = np.random.default_rng(0)

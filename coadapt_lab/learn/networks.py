@@ -2,7 +2,9 @@
 
 Every network's input is the robot observation concatenated with the design scaled to [-1, 1].
 The twin critics hold their weights stacked, shape (2, in, out), so both Q-functions run in one
-`torch.baddbmm` per layer instead of two passes (the main speed-up over per-critic modules).
+`torch.baddbmm` per layer instead of two passes. The actor uses the same layer with a stack of
+one, which also lets bf16 autocast reach the CPU's AMX units (its bf16 `bmm` is ~2.4x faster
+than fp32 there, while bf16 `addmm` is not).
 """
 
 from __future__ import annotations
@@ -15,14 +17,36 @@ from torch import nn
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # CleanRL's bounds, reached through tanh
 
 
-def mlp(n_in: int, n_out: int, n_hidden_layers: int, hidden_size: int) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    width = n_in
-    for _ in range(n_hidden_layers):
-        layers += [nn.Linear(width, hidden_size), nn.ReLU()]
-        width = hidden_size
-    layers.append(nn.Linear(width, n_out))
-    return nn.Sequential(*layers)
+class StackedMLP(nn.Module):
+    """`n_stack` independent ReLU MLPs with stacked weights, shape (n_stack, in, out), evaluated
+    together with one `torch.baddbmm` per layer. Output (n_stack, B, n_out)."""
+
+    def __init__(self, n_in: int, n_out: int, n_hidden_layers: int, hidden_size: int, n_stack: int):
+        super().__init__()
+        sizes = [n_in] + [hidden_size] * n_hidden_layers + [n_out]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            # nn.Linear's initialisation, for each member of the stack
+            bound = 1.0 / math.sqrt(fan_in)
+            w = torch.empty(n_stack, fan_in, fan_out)
+            nn.init.kaiming_uniform_(w.transpose(1, 2), a=math.sqrt(5))
+            self.weights.append(nn.Parameter(w))
+            self.biases.append(nn.Parameter(torch.empty(n_stack, 1, fan_out).uniform_(-bound, bound)))
+        self.n_stack = n_stack
+
+    def forward(self, x: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
+        """x: (B, n_in), shared by every member. `detach_params` lets a loss take gradients
+        through the input (the actor's action) without touching these weights' gradients."""
+        h = x.expand(self.n_stack, *x.shape)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            if detach_params:
+                w, b = w.detach(), b.detach()
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                h = torch.relu_(h)
+        return h
 
 
 class Actor(nn.Module):
@@ -30,11 +54,11 @@ class Actor(nn.Module):
 
     def __init__(self, n_in: int, n_act: int, n_hidden_layers: int, hidden_size: int):
         super().__init__()
-        self.trunk = mlp(n_in, 2 * n_act, n_hidden_layers, hidden_size)
+        self.trunk = StackedMLP(n_in, 2 * n_act, n_hidden_layers, hidden_size, n_stack=1)
         self.n_act = n_act
 
     def _mean_log_std(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        mean, log_std = self.trunk(x).split(self.n_act, dim=-1)
+        mean, log_std = self.trunk(x)[0].float().split(self.n_act, dim=-1)
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(log_std) + 1)
         return mean, log_std
 
@@ -59,32 +83,6 @@ class Actor(nn.Module):
         return torch.tanh(mean)
 
 
-class TwinCritic(nn.Module):
-    """Q1(s, a, xi) and Q2(s, a, xi) as one network with stacked weights: output (2, B, 1)."""
-
-    def __init__(self, n_in: int, n_hidden_layers: int, hidden_size: int, n_critics: int = 2):
-        super().__init__()
-        sizes = [n_in] + [hidden_size] * n_hidden_layers + [1]
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
-        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
-            # the same initialisation as nn.Linear, for each critic
-            bound = 1.0 / math.sqrt(fan_in)
-            w = torch.empty(n_critics, fan_in, fan_out)
-            nn.init.kaiming_uniform_(w.transpose(1, 2), a=math.sqrt(5))
-            self.weights.append(nn.Parameter(w))
-            self.biases.append(nn.Parameter(torch.empty(n_critics, 1, fan_out).uniform_(-bound, bound)))
-        self.n_critics = n_critics
-
-    def forward(self, x: torch.Tensor, detach_params: bool = False) -> torch.Tensor:
-        """x: (B, n_in) shared by both critics, or (n_critics, B, n_in). `detach_params` lets the
-        actor loss take gradients through the action without touching the critics' gradients."""
-        h = x.expand(self.n_critics, *x.shape) if x.dim() == 2 else x
-        last = len(self.weights) - 1
-        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            if detach_params:
-                w, b = w.detach(), b.detach()
-            h = torch.baddbmm(b, h, w)
-            if i < last:
-                h = torch.relu(h)
-        return h
+def twin_critic(n_in: int, n_hidden_layers: int, hidden_size: int) -> StackedMLP:
+    """Q1(s, a, xi) and Q2(s, a, xi) as one network: output (2, B, 1)."""
+    return StackedMLP(n_in, 1, n_hidden_layers, hidden_size, n_stack=2)

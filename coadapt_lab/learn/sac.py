@@ -2,14 +2,36 @@
 
 from __future__ import annotations
 
+import contextlib
 import copy
 from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
 from typing import Any
 
 import torch
 
 from coadapt_lab.config import SACConfig
-from coadapt_lab.learn.networks import Actor, TwinCritic
+from coadapt_lab.learn.networks import Actor, twin_critic
+
+
+@cache
+def cpu_has_amx() -> bool:
+    try:
+        return "amx_bf16" in Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+
+
+def compute_dtype(precision: str) -> torch.dtype:
+    """The matmul dtype of the updates: bf16 only where the CPU has AMX units (or if asked)."""
+    if precision == "auto":
+        return torch.bfloat16 if cpu_has_amx() else torch.float32
+    return {"float32": torch.float32, "bfloat16": torch.bfloat16}[precision]
+
+
+def _adam(params: object, lr: float) -> torch.optim.Adam:
+    return torch.optim.Adam(params, lr=lr, fused=True)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -30,31 +52,46 @@ class SAC:
         self.config = config
         self.generator = generator
         self.actor = Actor(n_in, n_act, config.n_hidden_layers, config.hidden_size)
-        self.qf = TwinCritic(n_in + n_act, config.n_hidden_layers, config.hidden_size)
+        self.qf = twin_critic(n_in + n_act, config.n_hidden_layers, config.hidden_size)
         self.qf_target = copy.deepcopy(self.qf).requires_grad_(False)
-        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
-        self.q_optimizer = torch.optim.Adam(self.qf.parameters(), lr=config.lr)
         self.target_entropy = -float(n_act)
         self.log_alpha = torch.tensor([float(torch.tensor(config.alpha).log())], requires_grad=True)
-        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=config.lr)
+        self._new_optimizers()
+        self.dtype = compute_dtype(config.matmul_precision)
         self.n_updates = 0
+
+    def _new_optimizers(self) -> None:
+        lr = self.config.lr
+        self.actor_optimizer = _adam(self.actor.parameters(), lr)
+        self.q_optimizer = _adam(self.qf.parameters(), lr)
+        self.alpha_optimizer = _adam([self.log_alpha], lr)
+
+    def _autocast(self) -> contextlib.AbstractContextManager:
+        """bf16 matmuls on fp32 master weights, where chosen; a no-op in fp32."""
+        if self.dtype == torch.float32:
+            return contextlib.nullcontext()
+        return torch.autocast("cpu", dtype=self.dtype)
 
     @property
     def alpha(self) -> torch.Tensor:
         return self.log_alpha.detach().exp()
 
     def update(self, batch: Batch) -> dict[str, float]:
+        with self._autocast():
+            return self._update(batch)
+
+    def _update(self, batch: Batch) -> dict[str, float]:
         cfg = self.config
         alpha = self.alpha
         # 1. target: r + gamma * (1 - done) * (min_i Q_target_i(s', a') - alpha * log pi(a'|s'))
         with torch.no_grad():
             next_actions, next_log_pi = self.actor.sample(batch.next_obs, self.generator)
-            qf_next_target = self.qf_target(torch.cat([batch.next_obs, next_actions], -1))
+            qf_next_target = self.qf_target(torch.cat([batch.next_obs, next_actions], -1)).float()
             min_qf_next = qf_next_target.min(0).values - alpha * next_log_pi
             next_q_value = batch.rewards + cfg.gamma * (1.0 - batch.dones) * min_qf_next
 
         # 2. critic loss: both critics regress on the same target, in one batched pass
-        qf_values = self.qf(torch.cat([batch.obs, batch.actions], -1))
+        qf_values = self.qf(torch.cat([batch.obs, batch.actions], -1)).float()
         qf_loss = (qf_values - next_q_value).pow(2).mean(dim=(1, 2)).sum()
         self.q_optimizer.zero_grad(set_to_none=True)
         qf_loss.backward()
@@ -62,7 +99,7 @@ class SAC:
 
         # 3. actor loss: alpha * log pi(a|s) - min_i Q_i(s, a), a ~ pi(.|s); critic weights held
         actions, log_pi = self.actor.sample(batch.obs, self.generator)
-        qf_pi = self.qf(torch.cat([batch.obs, actions], -1), detach_params=True).min(0).values
+        qf_pi = self.qf(torch.cat([batch.obs, actions], -1), detach_params=True).float().min(0).values
         actor_loss = (alpha * log_pi - qf_pi).mean()
         self.actor_optimizer.zero_grad(set_to_none=True)
         actor_loss.backward()
@@ -88,10 +125,7 @@ class SAC:
         self.qf_target.load_state_dict(other.qf_target.state_dict())
         with torch.no_grad():
             self.log_alpha.copy_(other.log_alpha)
-        cfg = self.config
-        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr)
-        self.q_optimizer = torch.optim.Adam(self.qf.parameters(), lr=cfg.lr)
-        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=cfg.lr)
+        self._new_optimizers()
 
     def state_dict(self) -> dict[str, Any]:
         return {
