@@ -99,7 +99,7 @@ def init(
             print_json({"project": str(project.root), "robot": robot, "seed": seed, "preset": preset})
         else:
             out.print(f"Initialised {robot} project in {project.root} (seed {seed}, preset {preset})")
-            err.print("Next: coadapt-lab next-design")
+            err.print(f"Next: coadapt-lab status -p {project.root}")
 
 
 @app.command()

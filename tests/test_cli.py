@@ -150,3 +150,8 @@ def test_train_catches_up_on_stored_episodes(tmp_path):
     assert report["rounds"] == 2 and report["individual_updates"] == 2 * per_episode + 3
     again = json.loads(run_cli("train", "--json", "-p", str(tmp_path / "lab")).stdout)
     assert again["rounds"] == 0
+
+
+def test_adapters_lists_the_built_in_simulation():
+    result = run_cli("adapters", "--json")
+    assert json.loads(result.stdout)["daisy-sim"] == "coadapt_lab.adapters.daisy_sim:DaisySimAdapter"

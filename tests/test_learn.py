@@ -235,3 +235,11 @@ def test_actions_are_bounded(deterministic):
     agent = CoadaptationAgent(43, 18, 9, SACConfig(hidden_size=16), ScheduleConfig(), seed=0)
     action = agent.act(np.ones(43, np.float32) * 100, np.zeros(9, np.float32), True, deterministic)
     assert action.shape == (18,) and np.all(np.abs(action) <= 1)
+
+
+def test_the_first_episodes_of_a_design_act_with_the_population_policy(project, space):
+    project = tiny_project(project)
+    learner = run_episodes(project, space, range(2))  # design 1 has two episodes
+    n = project.config.schedule.population_policy_episodes
+    assert learner.acts_with_population(1) == (2 < n)
+    assert learner.acts_with_population(99)

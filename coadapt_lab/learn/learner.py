@@ -73,6 +73,11 @@ class Learner:
     def untrained_episodes(self) -> list[int]:
         return [e for e in self.episode_design if e > self.last_trained_episode]
 
+    def acts_with_population(self, design_id: int) -> bool:
+        """The first episodes on a new design act with the population policy (DESIGN.md §4)."""
+        n_done = sum(1 for d in self.episode_design.values() if d == design_id)
+        return n_done < self.schedule.population_policy_episodes
+
     # training ----------------------------------------------------------------------------
     def _population_trains(self, design_id: int) -> bool:
         """Population networks train once enough designs came before this one."""
