@@ -1,0 +1,66 @@
+"""Wall time of the paper's design search: PSO 700 particles x 250 iterations over the
+Q-objective with 32 start states (and 256), Daisy sizes (43 obs, 18 actions, 9 design
+parameters), networks 3 x 200; and, in the same run, the reference implementation's way of
+scoring one particle at a time (700 separate forward passes per iteration), and the ratio.
+
+    python bench/design_opt.py [--reference-iterations 5]
+
+The one-at-a-time search is timed over a few iterations and scaled to 250 (it is linear in
+them). Target (issue 5): the full budget in at most 4 s, at least 10x the one-at-a-time way.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from coadapt_lab.config import SACConfig
+from coadapt_lab.designs import DesignSpace
+from coadapt_lab.learn.sac import SAC, compute_dtype
+from coadapt_lab.propose.objective import QObjective
+from coadapt_lab.propose.pso import PSOSettings, pso_maximise
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--reference-iterations", type=int, default=5)
+    args = parser.parse_args()
+    space = DesignSpace.for_robot("daisy")
+    sac = SAC(43 + 9, 18, SACConfig(), torch.Generator().manual_seed(0))
+    rng = np.random.default_rng(0)
+    dtype = compute_dtype("auto")
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, search matmuls in {dtype}")
+    for n_states in (32, 256):
+        objective = QObjective(sac, rng.normal(size=(n_states, 43)), space.to_unit, dtype)
+        started = time.perf_counter()
+        result = pso_maximise(objective, space.low, space.high, PSOSettings(), np.random.default_rng(1))
+        batched = time.perf_counter() - started
+        print(
+            f"{n_states} start states: batched PSO 700 x 250 in {batched:.2f} s (best {result.best_value:.3f})"
+        )
+        if n_states != 32:
+            continue
+        one = QObjective(sac, objective.states.numpy(), space.to_unit, torch.float32)
+        settings = PSOSettings(n_iterations=args.reference_iterations)
+        started = time.perf_counter()
+        pso_maximise(
+            lambda x, one=one: np.array([one(p[None])[0] for p in x]),
+            space.low,
+            space.high,
+            settings,
+            np.random.default_rng(1),
+        )
+        per_iteration = (time.perf_counter() - started) / (args.reference_iterations + 1)
+        reference = per_iteration * 251
+        print(
+            f"32 start states: one particle at a time, 700 x 250 (scaled from "
+            f"{args.reference_iterations} iterations): {reference:.1f} s"
+        )
+        print(f"ratio: {reference / batched:.1f}x  (target >= 10x; full budget target <= 4 s)")
+
+
+if __name__ == "__main__":
+    main()

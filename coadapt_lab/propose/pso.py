@@ -1,0 +1,66 @@
+"""Particle Swarm Optimisation over a box, for objectives that score a whole swarm at once.
+
+The reference implementation scores one particle at a time; here the objective takes every
+particle, (n_particles, d), and returns (n_particles,) values, so a learned critic scores the
+swarm in one batched pass. Maximises.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+BatchObjective = Callable[[np.ndarray], np.ndarray]  # (n, d) -> (n,)
+
+
+@dataclass(frozen=True)
+class PSOSettings:
+    n_particles: int = 700
+    n_iterations: int = 250
+    c1: float = 0.5  # cognitive: pull towards each particle's own best
+    c2: float = 0.3  # social: pull towards the swarm's best
+    w: float = 0.9  # inertia
+
+
+@dataclass
+class PSOResult:
+    best: np.ndarray  # (d,)
+    best_value: float
+    history: list[float] = field(default_factory=list)  # swarm best after each iteration
+    final_positions: np.ndarray | None = None  # (n, d) particles' own bests
+    final_values: np.ndarray | None = None  # (n,)
+
+
+def pso_maximise(
+    objective: BatchObjective,
+    low: np.ndarray,
+    high: np.ndarray,
+    settings: PSOSettings,
+    rng: np.random.Generator,
+    progress: Callable[[int, int], None] | None = None,
+) -> PSOResult:
+    """Global-best PSO; positions are clipped to [low, high] so every evaluation is in bounds."""
+    low, high = np.asarray(low, float), np.asarray(high, float)
+    span = high - low
+    n, d = settings.n_particles, len(low)
+    x = rng.uniform(low, high, (n, d))
+    v = rng.uniform(-span, span, (n, d)) * 0.1
+    values = objective(x)
+    own_best, own_value = x.copy(), values.copy()
+    g = int(np.argmax(own_value))
+    history = []
+    for iteration in range(settings.n_iterations):
+        r1, r2 = rng.random((n, d)), rng.random((n, d))
+        v = settings.w * v + settings.c1 * r1 * (own_best - x) + settings.c2 * r2 * (own_best[g] - x)
+        v = np.clip(v, -span, span)
+        x = np.clip(x + v, low, high)
+        values = objective(x)
+        improved = values > own_value
+        own_best[improved], own_value[improved] = x[improved], values[improved]
+        g = int(np.argmax(own_value))
+        history.append(float(own_value[g]))
+        if progress:
+            progress(iteration + 1, settings.n_iterations)
+    return PSOResult(own_best[g].copy(), float(own_value[g]), history, own_best, own_value)
