@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 from importlib.metadata import entry_points
 from typing import Any
 
@@ -24,8 +25,6 @@ def load_adapter(name: str, **options: Any) -> Any:
     if name not in found:
         raise AdapterError(f"unknown adapter {name!r}: expected one of {', '.join(found)}")
     module_name, _, attr = found[name].partition(":")
-    import importlib
-
     try:
         cls = getattr(importlib.import_module(module_name), attr)
     except (ImportError, AttributeError) as exc:
