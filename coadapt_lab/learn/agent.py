@@ -15,18 +15,13 @@ import torch
 
 from coadapt_lab.config import SACConfig, ScheduleConfig
 from coadapt_lab.learn.buffers import ReplayData
-from coadapt_lab.learn.sac import SAC, Batch
-
-
-def _cat_batches(a: Batch, b: Batch) -> Batch:
-    return Batch(*(torch.cat([x, y]) for x, y in zip(vars(a).values(), vars(b).values())))
+from coadapt_lab.learn.sac import SAC
 
 
 class CoadaptationAgent:
     def __init__(
         self, n_obs: int, n_act: int, n_design: int, sac: SACConfig, schedule: ScheduleConfig, seed: int
     ):
-        torch.set_num_threads(max(1, torch.get_num_threads()))
         self.sac_config, self.schedule = sac, schedule
         self.generator = torch.Generator().manual_seed(seed)
         torch.manual_seed(seed)  # network initialisation

@@ -54,6 +54,7 @@ class ReplayData:
     def __init__(self, n_obs: int, n_act: int, scaled_designs: dict[int, np.ndarray]):
         self.n_obs, self.n_act = n_obs, n_act
         self.scaled_designs = dict(scaled_designs)  # design id -> (d,) in [-1, 1]
+        self._design_table: tuple[np.ndarray, np.ndarray] | None = None  # sorted ids, rows
         self.observations = _Growing((n_obs,), np.dtype(np.float32))
         self.actions = _Growing((n_act,), np.dtype(np.float32))
         self.rewards = _Growing((), np.dtype(np.float32))
@@ -83,12 +84,16 @@ class ReplayData:
 
     def set_design(self, design_id: int, scaled: np.ndarray) -> None:
         self.scaled_designs[design_id] = scaled
+        self._design_table = None
 
     def _design_matrix(self, design_ids: np.ndarray) -> np.ndarray:
-        ids = sorted(self.scaled_designs)
-        table = np.stack([self.scaled_designs[i] for i in ids]).astype(np.float32)
-        lookup = np.searchsorted(np.array(ids), design_ids)
-        return table[lookup]
+        """(B, d) scaled designs of the given ids; the lookup table is built once per change."""
+        if self._design_table is None:
+            ids = np.array(sorted(self.scaled_designs))
+            rows = np.stack([self.scaled_designs[i] for i in ids]).astype(np.float32)
+            self._design_table = (ids, rows)
+        ids, rows = self._design_table
+        return rows[np.searchsorted(ids, design_ids)]
 
     def population_indices(self, capacity: int) -> tuple[int, int]:
         """[start, end) of the newest `capacity` transitions."""

@@ -32,7 +32,7 @@ class Learner:
         self.last_trained_episode = 0
         self.episode_design: dict[int, int] = {}  # training episode id -> design id, in id order
         for row in project.store.designs():
-            self.replay.set_design(row.id, self.scaled_design(row.id))
+            self.replay.set_design(row.id, self._scaled(row.effective_params))
         for episode_id, design_id, terminated, arrays in project.store.iter_episode_arrays(
             ("observations", "actions", "rewards")
         ):
@@ -45,8 +45,7 @@ class Learner:
 
     @classmethod
     def open(cls, project: Project) -> Learner:
-        """The learner for a project's robot (observation and action sizes from its stored data or
-        the robot description)."""
+        """The learner for a project's robot, sized from its robot description."""
         from coadapt_lab.robot import RobotModel
 
         n_joints = RobotModel(project.design_space.original(), project.config.project.robot).n_joints
@@ -54,9 +53,12 @@ class Learner:
 
     # data --------------------------------------------------------------------------------
     def scaled_design(self, design_id: int) -> np.ndarray:
-        row = self.project.store.design(design_id)
-        design = self.project.design_space.from_mapping(row.effective_params)
-        return self.project.design_space.to_unit(design.vector).astype(np.float32)
+        return self._scaled(self.project.store.design(design_id).effective_params)
+
+    def _scaled(self, params: dict[str, float]) -> np.ndarray:
+        """The networks' design input: the design (as built, when measured) scaled to [-1, 1]."""
+        space = self.project.design_space
+        return space.to_unit(space.from_mapping(params).vector).astype(np.float32)
 
     def _add(self, episode_id: int, design_id: int, arrays: dict[str, np.ndarray], terminated: bool) -> None:
         self.replay.add(
@@ -84,7 +86,7 @@ class Learner:
         earlier = {d for d in self.episode_design.values() if d != design_id}
         return len(earlier) >= self.schedule.population_training_after_designs
 
-    def train_round(self, episode_id: int, progress: Progress | None = None) -> dict[str, float]:
+    def train_round(self, episode_id: int) -> dict[str, float]:
         """The schedule's updates for one stored episode, then a checkpoint."""
         design_id = self.episode_design[episode_id]
         if self.agent.design_id != design_id:
@@ -96,8 +98,6 @@ class Learner:
         self.agent.episodes_trained += 1
         self.last_trained_episode = episode_id
         self.checkpoint(episode_id)
-        if progress:
-            progress(1, 1)
         return metrics
 
     def catch_up(self, progress: Progress | None = None) -> int:

@@ -30,6 +30,13 @@ def compute_dtype(precision: str) -> torch.dtype:
     return {"float32": torch.float32, "bfloat16": torch.bfloat16}[precision]
 
 
+def matmul_autocast(dtype: torch.dtype) -> contextlib.AbstractContextManager:
+    """bf16 matmuls on fp32 master weights, where chosen; a no-op in fp32."""
+    if dtype == torch.float32:
+        return contextlib.nullcontext()
+    return torch.autocast("cpu", dtype=dtype)
+
+
 def _adam(params: object, lr: float) -> torch.optim.Adam:
     return torch.optim.Adam(params, lr=lr, fused=True)  # type: ignore[arg-type]
 
@@ -66,18 +73,12 @@ class SAC:
         self.q_optimizer = _adam(self.qf.parameters(), lr)
         self.alpha_optimizer = _adam([self.log_alpha], lr)
 
-    def _autocast(self) -> contextlib.AbstractContextManager:
-        """bf16 matmuls on fp32 master weights, where chosen; a no-op in fp32."""
-        if self.dtype == torch.float32:
-            return contextlib.nullcontext()
-        return torch.autocast("cpu", dtype=self.dtype)
-
     @property
     def alpha(self) -> torch.Tensor:
         return self.log_alpha.detach().exp()
 
     def update(self, batch: Batch) -> dict[str, float]:
-        with self._autocast():
+        with matmul_autocast(self.dtype):
             return self._update(batch)
 
     def _update(self, batch: Batch) -> dict[str, float]:

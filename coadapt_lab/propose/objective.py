@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from coadapt_lab.learn.sac import SAC
+from coadapt_lab.learn.sac import SAC, matmul_autocast
 
 
 class QObjective:
@@ -24,8 +24,7 @@ class QObjective:
         x = torch.cat(
             [self.states.repeat(m, 1), scaled.repeat_interleave(n, dim=0)], dim=1
         )  # (m*n, n_obs + d): candidate-major
-        autocast = torch.autocast("cpu", dtype=self.dtype, enabled=self.dtype != torch.float32)
-        with torch.no_grad(), autocast:
+        with torch.no_grad(), matmul_autocast(self.dtype):
             actions = self.sac.actor.deterministic(x)
             q = self.sac.qf(torch.cat([x, actions.to(x.dtype)], dim=1)).float().min(0).values
         return q.view(m, n).mean(dim=1).double().numpy()
