@@ -49,3 +49,14 @@ def test_out_of_range_value_is_rejected():
     text = to_toml(make_config("daisy", 0, "paper")).replace("gamma = 0.99", "gamma = 1.5")
     with pytest.raises(ConfigError, match="sac.gamma"):
         parse_config(text, PATH)
+
+
+def test_an_unknown_matmul_precision_is_rejected_with_its_line():
+    text = to_toml(make_config("daisy", 0, "paper")).replace(
+        'matmul_precision = "auto"', 'matmul_precision = "fp8"'
+    )
+    line = text.splitlines().index('matmul_precision = "fp8"') + 1
+    with pytest.raises(
+        ConfigError, match=rf":{line}: sac.matmul_precision = 'fp8': expected auto, float32 or bfloat16"
+    ):
+        parse_config(text, PATH)
