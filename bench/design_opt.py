@@ -24,6 +24,16 @@ from coadapt_lab.propose.objective import QObjective
 from coadapt_lab.propose.pso import PSOSettings, pso_maximise
 
 
+def score_one_design(sac: SAC, states: np.ndarray, scaled_design: np.ndarray) -> float:
+    """The reference implementation's way: one design per forward pass of the fp32 modules."""
+    x = torch.from_numpy(
+        np.concatenate([states, np.tile(scaled_design, (len(states), 1))], axis=1).astype(np.float32)
+    )
+    with torch.no_grad():
+        q = sac.qf(torch.cat([x, sac.actor.deterministic(x)], dim=1)).min(0).values
+    return float(q.mean())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--reference-iterations", type=int, default=5)
@@ -34,7 +44,8 @@ def main() -> None:
     dtype = compute_dtype("auto")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, search matmuls in {dtype}")
     for n_states in (32, 256):
-        objective = QObjective(sac, rng.normal(size=(n_states, 43)), space.to_unit, dtype)
+        states = rng.normal(size=(n_states, 43))
+        objective = QObjective(sac, states, space.to_unit, dtype)
         started = time.perf_counter()
         result = pso_maximise(objective, space.low, space.high, PSOSettings(), np.random.default_rng(1))
         batched = time.perf_counter() - started
@@ -43,11 +54,10 @@ def main() -> None:
         )
         if n_states != 32:
             continue
-        one = QObjective(sac, objective.states.numpy(), space.to_unit, torch.float32)
         settings = PSOSettings(n_iterations=args.reference_iterations)
         started = time.perf_counter()
         pso_maximise(
-            lambda x, one=one: np.array([one(p[None])[0] for p in x]),
+            lambda x: np.array([score_one_design(sac, states, space.to_unit(p)) for p in x]),
             space.low,
             space.high,
             settings,
