@@ -57,7 +57,7 @@ def main() -> None:
         settings = PSOSettings(n_iterations=args.reference_iterations)
         started = time.perf_counter()
         pso_maximise(
-            lambda x: np.array([score_one_design(sac, states, space.to_unit(p)) for p in x]),
+            lambda x, states=states: np.array([score_one_design(sac, states, space.to_unit(p)) for p in x]),
             space.low,
             space.high,
             settings,

@@ -101,6 +101,9 @@ class Config:
     proposal: ProposalConfig = field(default_factory=ProposalConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
+    # fabrication constraint: design parameter -> the only values the lab can build (SI units),
+    # e.g. stock tube lengths; proposals are snapped to them
+    allowed_values: dict[str, tuple[float, ...]] = field(default_factory=dict)
     provenance: dict[str, str] = field(default_factory=dict)  # how the project was made
 
 
@@ -134,7 +137,11 @@ def make_config(robot: str, seed: int, preset: str) -> Config:
 
 
 def _section_types() -> dict[str, type]:
-    return {f.name: f.type for f in fields(Config) if f.name != "provenance"}  # type: ignore[misc]
+    return {
+        f.name: f.type  # type: ignore[misc]
+        for f in fields(Config)
+        if f.name not in ("provenance", "allowed_values")
+    }
 
 
 def _format_value(value: Any) -> str:
@@ -153,6 +160,10 @@ def to_toml(config: Config) -> str:
         for f in fields(section):
             lines.append(f"{f.name} = {_format_value(getattr(section, f.name))}")
         lines.append("")
+    lines.append("[allowed_values]")
+    lines.append("# NAME = [values in m or rad]: the only values a parameter may take (stock parts)")
+    lines.extend(f"{k} = [{', '.join(repr(v) for v in vs)}]" for k, vs in config.allowed_values.items())
+    lines.append("")
     lines.append("[provenance]")
     lines.extend(f"{k} = {_format_value(v)}" for k, v in config.provenance.items())
     lines.append("")
@@ -211,6 +222,9 @@ def parse_config(text: str, path: Path) -> Config:
         if name == "provenance":
             built["provenance"] = {str(k): str(v) for k, v in value.items()}
             continue
+        if name == "allowed_values":
+            built["allowed_values"] = _parse_allowed_values(value, text, path)
+            continue
         if name not in sections:
             line = _line_of(text, name, None)
             raise ConfigError(
@@ -232,6 +246,21 @@ def parse_config(text: str, path: Path) -> Config:
     config = Config(**built)
     _check_values(config, path, text)
     return config
+
+
+def _parse_allowed_values(value: dict[str, Any], text: str, path: Path) -> dict[str, tuple[float, ...]]:
+    allowed = {}
+    for key, item in value.items():
+        numbers = isinstance(item, list) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in item
+        )
+        if not numbers or not item:
+            line = _line_of(text, "allowed_values", key)
+            raise ConfigError(
+                f"{path}:{line}: allowed_values.{key} = {item!r}: expected a non-empty list of numbers"
+            )
+        allowed[key] = tuple(sorted(float(v) for v in item))
+    return allowed
 
 
 def _check_values(config: Config, path: Path, text: str) -> None:
@@ -264,6 +293,8 @@ def _check_values(config: Config, path: Path, text: str) -> None:
         fail("proposal", "n_start_states", "an integer in [1, 256]")
     if config.sim.control_hz <= 0 or config.sim.physics_hz < config.sim.control_hz:
         fail("sim", "control_hz", "a positive rate not above sim.physics_hz")
+    if config.proposal.length_resolution < 0:
+        fail("proposal", "length_resolution", "a length >= 0 in m (0 = continuous)")
     if config.sim.episode_steps < 1:
         fail("sim", "episode_steps", "a positive integer")
 

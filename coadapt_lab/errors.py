@@ -35,3 +35,7 @@ class AdapterError(LabError):
 
 class NotFound(LabError):
     """A design, episode or checkpoint id that does not exist."""
+
+
+class ProposalRefused(LabError):
+    """next-design's guard rails: an unfinished proposal, or a critic that has seen too little."""

@@ -42,3 +42,24 @@ def assert_user_error(result: subprocess.CompletedProcess, *needles: str) -> Non
     assert "Traceback" not in result.stderr
     for needle in needles:
         assert needle in lines[0], lines[0]
+
+
+def configure(project, **settings):
+    """Rewrite coadapt.toml the way a lab would: configure(p, schedule__eval_every=2); returns
+    the reopened project."""
+    from dataclasses import replace
+
+    from coadapt_lab.config import read_config, to_toml
+    from coadapt_lab.project import open_project
+
+    path = project.root / "coadapt.toml"
+    config = read_config(path)
+    for key, value in settings.items():
+        section, _, name = key.partition("__")
+        if section == "allowed_values":
+            config = replace(config, allowed_values={**config.allowed_values, name: tuple(value)})
+        else:
+            config = replace(config, **{section: replace(getattr(config, section), **{name: value})})
+    path.write_text(to_toml(config))
+    project.close()
+    return open_project(project.root)

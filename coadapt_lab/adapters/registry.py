@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import inspect
 from importlib.metadata import entry_points
 from typing import Any
 
@@ -19,14 +20,26 @@ def available_adapters() -> dict[str, str]:
     return dict(sorted(found.items()))
 
 
-def load_adapter(name: str, **options: Any) -> Any:
-    """Instantiate the adapter registered as `name`, passing `options` to its constructor."""
+def adapter_class(name: str) -> Any:
+    """The class registered as `name`."""
     found = available_adapters()
     if name not in found:
         raise AdapterError(f"unknown adapter {name!r}: expected one of {', '.join(found)}")
     module_name, _, attr = found[name].partition(":")
     try:
-        cls = getattr(importlib.import_module(module_name), attr)
+        return getattr(importlib.import_module(module_name), attr)
     except (ImportError, AttributeError) as exc:
         raise AdapterError(f"adapter {name!r} ({found[name]}) cannot be loaded: {exc}") from None
-    return cls(**options)
+
+
+def load_adapter(name: str, **options: Any) -> Any:
+    """Instantiate the adapter registered as `name`, passing `options` to its constructor."""
+    return adapter_class(name)(**options)
+
+
+def open_adapter(name: str, robot: str, sim: Any) -> Any:
+    """The adapter for a project: `robot` and `sim` (the project's [sim] section) are passed to
+    the constructor where it takes them, so a simulation follows coadapt.toml."""
+    cls = adapter_class(name)
+    accepted = inspect.signature(cls).parameters
+    return cls(**{k: v for k, v in {"robot": robot, "sim": sim}.items() if k in accepted})

@@ -86,8 +86,8 @@ class Learner:
         earlier = {d for d in self.episode_design.values() if d != design_id}
         return len(earlier) >= self.schedule.population_training_after_designs
 
-    def train_round(self, episode_id: int) -> dict[str, float]:
-        """The schedule's updates for one stored episode, then a checkpoint."""
+    def train_round(self, episode_id: int, checkpoint: bool = True) -> dict[str, float]:
+        """The schedule's updates for one stored episode, then (by default) a checkpoint."""
         design_id = self.episode_design[episode_id]
         if self.agent.design_id != design_id:
             self.replay.set_design(design_id, self.scaled_design(design_id))
@@ -97,16 +97,20 @@ class Learner:
         metrics = self.agent.train(self.replay, n_ind, n_pop)
         self.agent.episodes_trained += 1
         self.last_trained_episode = episode_id
-        self.checkpoint(episode_id)
+        if checkpoint:
+            self.checkpoint(episode_id)
         return metrics
 
     def catch_up(self, progress: Progress | None = None) -> int:
-        """Train on every stored episode that has not had its round yet; returns how many."""
+        """Train on every stored episode that has not had its round yet; returns how many.
+        One checkpoint at the end: rounds lost to a kill are redone, identically, on the next open."""
         pending = self.untrained_episodes()
         for done, episode_id in enumerate(pending, start=1):
-            self.train_round(episode_id)
+            self.train_round(episode_id, checkpoint=False)
             if progress:
                 progress(done, len(pending))
+        if pending:
+            self.checkpoint(self.last_trained_episode)
         return len(pending)
 
     def extra_updates(self, n_updates: int) -> dict[str, float]:

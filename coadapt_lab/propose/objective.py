@@ -118,7 +118,9 @@ class QObjective:
     def __call__(self, designs: np.ndarray) -> np.ndarray:
         """(m, d) designs in SI units -> (m,) mean min-twin Q over the start states."""
         m = len(designs)
-        scaled = torch.from_numpy(np.asarray(self.to_unit(np.asarray(designs)), dtype=np.float32)).to(self.dtype)
+        scaled = torch.from_numpy(np.asarray(self.to_unit(np.asarray(designs)), dtype=np.float32)).to(
+            self.dtype
+        )
         with torch.no_grad():
             mean = self.actor(self.states, scaled, None)[0, :, : self.n_act]
             actions = torch.tanh(mean)

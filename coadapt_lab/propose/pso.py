@@ -25,7 +25,7 @@ class PSOSettings:
 
 
 @dataclass
-class PSOResult:
+class SearchResult:
     best: np.ndarray  # (d,)
     best_value: float
     history: list[float] = field(default_factory=list)  # swarm best after each iteration
@@ -40,7 +40,7 @@ def pso_maximise(
     settings: PSOSettings,
     rng: np.random.Generator,
     progress: Callable[[int, int], None] | None = None,
-) -> PSOResult:
+) -> SearchResult:
     """Global-best PSO; positions are clipped to [low, high] so every evaluation is in bounds."""
     low, high = np.asarray(low, float), np.asarray(high, float)
     span = high - low
@@ -63,4 +63,4 @@ def pso_maximise(
         history.append(float(own_value[g]))
         if progress:
             progress(iteration + 1, settings.n_iterations)
-    return PSOResult(own_best[g].copy(), float(own_value[g]), history, own_best, own_value)
+    return SearchResult(own_best[g].copy(), float(own_value[g]), history, own_best, own_value)

@@ -1,0 +1,50 @@
+"""Algorithm 1's schedule of designs: the original and random initial designs, then
+exploitation and exploration alternating (exploitation first)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coadapt_lab.config import ScheduleConfig
+from coadapt_lab.designs import DesignSpace
+from coadapt_lab.store import DesignRow
+
+SCHEDULED_ORIGINS = ("initial", "exploit", "explore")
+
+
+@dataclass(frozen=True)
+class Slot:
+    """The next place in the schedule."""
+
+    origin: str  # initial | exploit | explore
+    index: int  # 0-based among the designs of the schedule
+
+
+def initial_designs(space: DesignSpace, seed: int, n: int) -> np.ndarray:
+    """(n, d): the original design, then n - 1 uniform random designs drawn from the project seed
+    alone, so every project with that seed starts from the same prototypes."""
+    rng = np.random.default_rng([seed, 0x1417])
+    return np.vstack([space.original().vector[None], space.sample(rng, n - 1)])[:n]
+
+
+def next_slot(designs: list[DesignRow], schedule: ScheduleConfig) -> Slot:
+    """Abandoned designs (never built) give their place back. An infeasible initial design keeps
+    its place (the next initial design follows it); an infeasible later design gives its place
+    back, so the slot is proposed again, away from it. Manual designs are outside the schedule."""
+    initial = [d for d in designs if d.origin == "initial" and d.status != "abandoned"]
+    if len(initial) < schedule.n_initial_designs:
+        return Slot("initial", len(initial))
+    later = [
+        d
+        for d in designs
+        if d.origin in ("exploit", "explore") and d.status not in ("abandoned", "infeasible")
+    ]
+    k = len(later)
+    return Slot("exploit" if k % 2 == 0 else "explore", schedule.n_initial_designs + k)
+
+
+def episode_budget(origin: str, schedule: ScheduleConfig) -> int:
+    """Training episodes a design of this origin gets (DESIGN.md §4)."""
+    return schedule.episodes_initial_design if origin == "initial" else schedule.episodes_per_design

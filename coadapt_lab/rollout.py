@@ -1,0 +1,71 @@
+"""One trial on an adapter: reset, act until the task or the time limit ends it, and return the
+Episode with the task's rewards (computed from base poses, as for files recorded on a robot)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from coadapt_lab.adapters.base import HardwareAdapter
+from coadapt_lab.episodes import Episode
+from coadapt_lab.tasks import WalkForward
+
+Policy = Callable[[np.ndarray], np.ndarray]  # observation -> action in [-1, 1]
+StepObserver = Callable[[int, np.ndarray, dict[str, Any]], None]  # (step, observation, info)
+
+
+def run_episode(
+    adapter: HardwareAdapter,
+    policy: Policy,
+    seed: int,
+    task: WalkForward,
+    purpose: str = "train",
+    source: str = "adapter",
+    observer: StepObserver | None = None,
+) -> tuple[Episode | None, bool]:
+    """(episode, interrupted). Ctrl-C during a step ends the trial early: the steps taken so far
+    come back as a truncated episode (None when there were none) and `interrupted` is True."""
+    observation, info = adapter.reset(seed)
+    observations, actions, poses = [observation], [], [info["base_pose"]]
+    if observer:
+        observer(0, observation, info)
+    terminated, interrupted, n_clipped = False, False, 0
+    try:
+        for t in range(adapter.spec.episode_steps):
+            action = np.asarray(policy(observation), dtype=np.float32)
+            observation, info = adapter.step(action)
+            observations.append(observation)
+            actions.append(action)
+            poses.append(info["base_pose"])
+            n_clipped += int(info.get("n_clipped", 0))
+            if observer:
+                observer(t + 1, observation, info)
+            if info["terminated"]:
+                terminated = True
+                break
+    except KeyboardInterrupt:
+        interrupted = True
+        observations = observations[: len(actions) + 1]
+        poses = poses[: len(actions) + 1]
+    if not actions:
+        return None, interrupted
+    base_poses = np.asarray(poses, dtype=np.float32)
+    episode = Episode(
+        observations=np.asarray(observations, dtype=np.float32),
+        actions=np.asarray(actions, dtype=np.float32),
+        rewards=task.rewards(np.asarray(poses, dtype=np.float64)),
+        terminated=terminated,
+        truncated=not terminated,
+        base_poses=base_poses,
+        source=source,
+        purpose=purpose,
+        metadata={
+            "seed": seed,
+            "n_clipped": n_clipped,
+            "control_hz": adapter.spec.control_hz,
+            "interrupted": interrupted,
+        },
+    )
+    return episode, interrupted
