@@ -291,3 +291,12 @@ def test_the_cli_prints_the_proposal_and_rejects_a_bad_fix(project):
     )
     assert_user_error(run_cli("next-design", "--replace", "--fix", "nose=1", "-p", str(project.root)), "nose")
     assert len(project.store.designs()) == 1  # nothing written by the rejected commands
+
+
+def test_the_sim_baseline_scores_candidates_by_rollouts_in_the_simulation(trained):
+    project = configure(trained, proposal__sim_particles=3, proposal__sim_iterations=1, sim__episode_steps=15)
+    proposal = propose_next(project, ProposalOptions("sim", "pso", "random", fixed=HELD))
+    details = proposal.row.proposer
+    assert proposal.row.origin == "exploit" and details["strategy"] == "sim"
+    assert details["adapter"] == "daisy-sim" and len(details["history"]) == 1
+    assert np.isfinite(proposal.row.predicted_objective)
