@@ -29,9 +29,13 @@ app = typer.Typer(
 )
 design_app = typer.Typer(help="Record, show and retire designs.", no_args_is_help=True)
 app.add_typer(design_app, name="design")
+episode_app = typer.Typer(
+    help="Episode files: the format for trials recorded on a robot.", no_args_is_help=True
+)
+app.add_typer(episode_app, name="episode")
 
 out = Console(highlight=False)
-err = Console(stderr=True, highlight=False)
+err = Console(stderr=True, highlight=False, soft_wrap=True)  # messages stay one line
 
 ProjectOption = Annotated[
     Optional[Path],
@@ -227,6 +231,29 @@ def design_abandon(
     out.print(f"design-{design_id:04d} marked {status_name}")
 
 
+@design_app.command("as-built")
+def design_as_built(
+    design_id: Annotated[int, typer.Argument(help="Design id.")],
+    param: ParamOption = None,
+    force: Annotated[bool, typer.Option(help="Accept values beyond the as-built tolerance.")] = False,
+    project: ProjectOption = None,
+    wait: WaitOption = False,
+) -> None:
+    """Record the measured dimensions of a built prototype; the learner and the simulation use
+    them for this design from now on."""
+    from coadapt_lab.ingest import check_as_built
+
+    with writing(project, wait) as opened:
+        row = opened.store.design(design_id)
+        if not param:
+            raise InvalidDesign("design as-built: give the measured values with --param NAME=VALUE")
+        measured = check_as_built(opened, row, parse_params(param), force)  # type: ignore[arg-type]
+        with opened.store.db.atomic():
+            opened.store.set_as_built(design_id, measured)
+            opened.store.log_event("design as-built", f"{row.label} measured", {"as_built": measured})
+    out.print(f"{row.label}: as-built dimensions recorded")
+
+
 @contextmanager
 def progress_bar(description: str, quiet: bool) -> Iterator[Any]:
     """A rich progress bar on stderr; silent under --json or when stderr is not a terminal."""
@@ -370,6 +397,128 @@ def _print_proposal(report: dict[str, Any]) -> None:
     if not report["reused"]:
         out.print(f"search took {report['seconds']:.1f} s")
     err.print(f"Next: coadapt-lab export-parts {report['design_id']}, build it, then ingest-episodes")
+
+
+@app.command("ingest-episodes")
+def ingest_episodes(
+    files: Annotated[
+        Optional[list[Path]], typer.Argument(help="Episode files (.npz) or folders of them.")
+    ] = None,
+    adapter: Annotated[Optional[str], typer.Option(help="Run trials on this adapter instead.")] = None,
+    episodes: Annotated[int, typer.Option(min=1, help="Training episodes to run on the adapter.")] = 1,
+    no_train: Annotated[bool, typer.Option("--no-train", help="Store only; train later.")] = False,
+    no_record: Annotated[bool, typer.Option("--no-record", help="Write no rerun recordings.")] = False,
+    project: ProjectOption = None,
+    wait: WaitOption = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Run trials on an adapter, or import episode files recorded on a robot; store and learn."""
+    if bool(files) == bool(adapter):
+        raise typer.BadParameter("give episode FILES or --adapter NAME (not both)")
+    with writing(project, wait) as opened:
+        if files:
+            _import_files(opened, files, not no_train, no_record, as_json)
+        else:
+            _run_trials(opened, adapter, episodes, not no_train, no_record, as_json)  # type: ignore[arg-type]
+
+
+def _import_files(opened: Any, files: list[Path], train: bool, no_record: bool, as_json: bool) -> None:
+    from coadapt_lab.ingest import import_files
+
+    with progress_bar("importing", as_json) as update:
+        report = import_files(opened, files, train, on_stored=_recorder(opened, no_record), progress=update)
+    if as_json:
+        print_json(report.as_dict())
+    else:
+        for path, episode_id in report.imported:
+            out.print(f"imported {path} as episode-{episode_id:04d}")
+        for path, reason in report.skipped:
+            out.print(f"skipped {path}: {reason}")
+        out.print(
+            f"{len(report.imported)} imported, {len(report.skipped)} skipped, {len(report.rejected)} rejected"
+        )
+    for _, message in report.rejected:
+        err.print(f"error: {message}", markup=False, soft_wrap=True)
+    if report.rejected:
+        raise typer.Exit(1)
+
+
+def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: bool, as_json: bool) -> None:
+    from coadapt_lab.adapters.registry import open_adapter
+    from coadapt_lab.ingest import run_trials
+
+    adapter = open_adapter(adapter_name, opened.config.project.robot, opened.config.sim)
+    with progress_bar(f"trials on {adapter_name}", as_json) as update:
+        done = [0]
+
+        def show(entry: dict[str, Any]) -> None:
+            if entry["purpose"] == "train":
+                done[0] += 1
+                update(done[0], n)
+            if not as_json:
+                err.print(
+                    f"episode-{entry['id']:04d} {entry['purpose']:5s} {entry['steps']:4d} steps  "
+                    f"return {entry['return']:8.2f}  ({entry['policy']} policy)",
+                    markup=False,
+                )
+
+        try:
+            report = run_trials(
+                opened, adapter, adapter_name, n, train, on_stored=_recorder(opened, no_record), progress=show
+            )
+        finally:
+            adapter.close()
+    if as_json:
+        print_json({"episodes": report.episodes, "interrupted": report.interrupted})
+    else:
+        trained = [e for e in report.episodes if e["purpose"] == "train"]
+        out.print(
+            f"{len(trained)} training episodes stored"
+            + (f", best return {max(e['return'] for e in trained):.2f}" if trained else "")
+        )
+    if report.interrupted:
+        err.print(
+            "interrupted: the episode in flight is stored (truncated); run the same command to continue"
+        )
+        raise typer.Exit(130)
+
+
+def _recorder(opened: Any, no_record: bool) -> Any:
+    """The hook that logs each stored episode to rerun, or None when recording is off."""
+    return None
+
+
+@episode_app.command("template")
+def episode_template(
+    out_path: Annotated[Path, typer.Option("--out", help="File to write (.npz).")] = Path(
+        "episode-template.npz"
+    ),
+    project: ProjectOption = None,
+) -> None:
+    """Write an example episode file (a short scripted walk of the simulated robot) in the
+    current format, to check a recording pipeline against."""
+    from coadapt_lab.ingest import write_template
+    from coadapt_lab.project import open_project
+
+    with open_project(project) as opened:
+        write_template(opened, out_path)
+    out.print(f"wrote {out_path} (format described in docs/episode-format.md)")
+
+
+@app.command("export-policy")
+def export_policy_command(
+    out_path: Annotated[Path, typer.Option("--out", help="File to write.")],
+    design: Annotated[Optional[int], typer.Option(help="Design id (default: the current design).")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="onnx or torchscript.")] = "onnx",
+    project: ProjectOption = None,
+) -> None:
+    """Write the deterministic individual policy of a design for the robot's controller."""
+    from coadapt_lab.export_policy import export_design_policy
+    from coadapt_lab.project import open_project
+
+    with open_project(project) as opened:
+        sidecar = export_design_policy(opened, design, fmt, out_path)
+    out.print(f"wrote {out_path} and {sidecar}")
 
 
 @app.command()

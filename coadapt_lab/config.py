@@ -89,6 +89,13 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class IngestConfig:
+    max_episode_steps: int = 100_000  # longest episode a file may hold
+    as_built_tolerance_m: float = 0.01  # measured lengths may differ this much from the proposal
+    as_built_tolerance_rad: float = 0.05  # likewise for angles
+
+
+@dataclass(frozen=True)
 class RecordingConfig:
     enabled: bool = True
 
@@ -100,6 +107,7 @@ class Config:
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     proposal: ProposalConfig = field(default_factory=ProposalConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    ingest: IngestConfig = field(default_factory=IngestConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
     # fabrication constraint: design parameter -> the only values the lab can build (SI units),
     # e.g. stock tube lengths; proposals are snapped to them
@@ -295,6 +303,11 @@ def _check_values(config: Config, path: Path, text: str) -> None:
         fail("sim", "control_hz", "a positive rate not above sim.physics_hz")
     if config.proposal.length_resolution < 0:
         fail("proposal", "length_resolution", "a length >= 0 in m (0 = continuous)")
+    if config.ingest.max_episode_steps < 1:
+        fail("ingest", "max_episode_steps", "a positive integer")
+    for key in ("as_built_tolerance_m", "as_built_tolerance_rad"):
+        if getattr(config.ingest, key) < 0:
+            fail("ingest", key, "a tolerance >= 0")
     if config.sim.episode_steps < 1:
         fail("sim", "episode_steps", "a positive integer")
 

@@ -25,21 +25,21 @@ from coadapt_lab.urdf import urdf_path
 
 
 @contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Silence C-level writes to fd 1 (PyBullet's banners) for the duration."""
-    sys.stdout.flush()
-    saved = os.dup(1)
+def quiet_stdout(fd: int = 1) -> Iterator[None]:
+    """Silence C-level writes to a file descriptor (PyBullet's banners) for the duration."""
+    (sys.stdout if fd == 1 else sys.stderr).flush()
+    saved = os.dup(fd)
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, 1)
+        os.dup2(devnull, fd)
         yield
     finally:
-        os.dup2(saved, 1)
+        os.dup2(saved, fd)
         os.close(saved)
         os.close(devnull)
 
 
-with quiet_stdout():
+with quiet_stdout(1), quiet_stdout(2):  # the import prints a build-time banner
     import pybullet
     from pybullet_utils import bullet_client
 

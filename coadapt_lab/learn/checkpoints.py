@@ -57,9 +57,14 @@ def _prune(store: Store, networks_dir: Path, keep: int, current_design: int | No
             (networks_dir / r["path"]).unlink(missing_ok=True)
 
 
-def load_latest(store: Store, networks_dir: Path) -> tuple[dict[str, Any], dict[str, Any]] | None:
-    """(row, state) of the newest checkpoint that verifies, or None when there is none."""
+def load_latest(
+    store: Store, networks_dir: Path, design_id: int | None = None
+) -> tuple[dict[str, Any], dict[str, Any]] | None:
+    """(row, state) of the newest checkpoint that verifies (of one design, if given: its
+    individual networks are that design's), or None when there is none."""
     for row in store.checkpoints(KIND):
+        if design_id is not None and row["design_id"] != design_id:
+            continue
         path = networks_dir / row["path"]
         if not path.is_file():
             log.warning("checkpoint %s is missing; falling back to the one before", row["path"])

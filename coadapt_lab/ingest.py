@@ -1,0 +1,351 @@
+"""Everything that enters the replay buffers comes through here: trials run on an adapter, and
+episode files recorded on a robot. Each episode is stored in one transaction (with the design
+becoming active), then trained on; a kill at any point loses at most the episode in flight.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coadapt_lab.episode_file import EpisodeLayout, read_episode_file
+from coadapt_lab.episodes import Episode
+from coadapt_lab.errors import AdapterError, InvalidDesign, InvalidEpisode, LabError
+from coadapt_lab.learn.learner import Learner
+from coadapt_lab.project import Project
+from coadapt_lab.rollout import run_episode
+from coadapt_lab.store import DesignRow, design_label
+from coadapt_lab.tasks import WalkForward
+
+EpisodeHook = Callable[[int, Episode], None]  # (episode id, episode) after it is stored
+
+
+def episode_layout(project: Project) -> EpisodeLayout:
+    """The observation and action sizes of the project's robot (its adapter spec)."""
+    from coadapt_lab.adapters.daisy_sim import observation_names
+    from coadapt_lab.robot import RobotModel
+
+    model = RobotModel(project.design_space.original(), project.config.project.robot)
+    return EpisodeLayout(
+        robot=project.config.project.robot,
+        n_obs=len(observation_names(model.joint_names)),
+        n_act=model.n_joints,
+        max_steps=project.config.ingest.max_episode_steps,
+    )
+
+
+def store_episode(
+    project: Project, design_id: int, episode: Episode, as_built: dict[str, float] | None = None
+) -> int:
+    """One transaction: the episode, the design made active, its as-built vector, an event."""
+    store = project.store
+    with store.db.atomic():
+        episode_id = store.add_episode(design_id, episode)
+        if store.design(design_id).status == "proposed":
+            store.set_design_status(design_id, "active")
+        if as_built is not None:
+            store.set_as_built(design_id, as_built)
+        store.log_event(
+            "ingest-episodes",
+            f"episode-{episode_id:04d} stored for {design_label(design_id)} ({episode.source}, {episode.purpose})",
+            {"steps": episode.n_steps, "return": episode.episode_return},
+        )
+    return episode_id
+
+
+# as built -----------------------------------------------------------------------------------
+def check_as_built(
+    project: Project, row: DesignRow, measured: dict[str, float], force: bool
+) -> dict[str, float]:
+    """The measured design, validated and within the configured tolerance of the proposal."""
+    space = project.design_space
+    design = space.from_mapping(measured, base=space.from_mapping(row.params)).as_dict()
+    if force:
+        return design
+    ingest = project.config.ingest
+    for p in space.parameters:
+        tolerance = ingest.as_built_tolerance_m if p.unit == "m" else ingest.as_built_tolerance_rad
+        difference = abs(design[p.name] - row.params[p.name])
+        if difference > tolerance + 1e-12:
+            raise InvalidDesign(
+                f"{p.name} as built = {design[p.name]:g} {p.unit} differs from {row.label}'s "
+                f"{row.params[p.name]:g} {p.unit} by {difference:g}: expected within {tolerance:g} "
+                f"(ingest.as_built_tolerance_{'m' if p.unit == 'm' else 'rad'}); use --force if it really was built so"
+            )
+    return design
+
+
+# from files ---------------------------------------------------------------------------------
+@dataclass
+class ImportReport:
+    imported: list[tuple[str, int]] = field(default_factory=list)  # (file, episode id)
+    skipped: list[tuple[str, str]] = field(default_factory=list)  # (file, why)
+    rejected: list[tuple[str, str]] = field(default_factory=list)  # (file, error)
+    trained_rounds: int = 0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "imported": [{"file": f, "episode_id": e} for f, e in self.imported],
+            "skipped": [{"file": f, "reason": r} for f, r in self.skipped],
+            "rejected": [{"file": f, "error": m} for f, m in self.rejected],
+            "trained_rounds": self.trained_rounds,
+        }
+
+
+def episode_files(paths: Iterable[Path]) -> list[Path]:
+    """Files as given; folders contribute their *.npz files, sorted."""
+    found: list[Path] = []
+    for path in paths:
+        if path.is_dir():
+            found.extend(sorted(path.glob("*.npz")))
+        else:
+            found.append(path)
+    return found
+
+
+def import_files(
+    project: Project,
+    paths: Iterable[Path],
+    train: bool,
+    on_stored: EpisodeHook | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ImportReport:
+    """Validate, store and (unless `train` is False) train on each file, all or nothing per file."""
+    layout, task = episode_layout(project), WalkForward()
+    report = ImportReport()
+    learner: Learner | None = None
+    files = episode_files(paths)
+    for done, path in enumerate(files, start=1):
+        try:
+            parsed = read_episode_file(path, layout, task)
+            design_id, as_built = _resolve_design(project, parsed.design_id, parsed.design, str(path))
+        except LabError as exc:
+            report.rejected.append((str(path), str(exc)))
+            continue
+        if project.store.has_episode_hash(parsed.episode.sha256()):
+            report.skipped.append((str(path), "already imported (same content)"))
+            continue
+        episode_id = store_episode(project, design_id, parsed.episode, as_built)
+        report.imported.append((str(path), episode_id))
+        if on_stored:
+            on_stored(episode_id, parsed.episode)
+        if train:
+            learner = learner or Learner.open(project)
+            learner.add_stored_episode(episode_id)
+            report.trained_rounds += learner.catch_up()
+        if progress:
+            progress(done, len(files))
+    return report
+
+
+def _resolve_design(
+    project: Project, design_id: int | None, vector: dict[str, float] | None, where: str
+) -> tuple[int, dict[str, float] | None]:
+    """The design an episode file belongs to, and its measured vector if it brings a new one."""
+    store = project.store
+    if design_id is None:
+        if vector is not None:
+            return _design_matching(project, vector, where), None
+        current = store.current_design()
+        if current is None:
+            raise InvalidEpisode(f"{where}: metadata names no design and the project has no current design")
+        return current.id, None
+    try:
+        row = store.design(design_id)
+    except LabError:
+        raise InvalidEpisode(
+            f"{where}: metadata.design_id = {design_id}: {design_label(design_id)} does not exist"
+        ) from None
+    if row.status in ("abandoned", "infeasible"):
+        raise InvalidEpisode(f"{where}: {row.label} is {row.status}: expected a design that was built")
+    if vector is None:
+        return row.id, None
+    try:
+        measured = check_as_built(project, row, vector, force=False)
+    except InvalidDesign as exc:
+        raise InvalidEpisode(f"{where}: metadata.design does not match {row.label}: {exc}") from None
+    if row.as_built is None and any(
+        not math.isclose(measured[k], row.params[k], abs_tol=1e-9) for k in measured
+    ):
+        return row.id, measured  # the first measurement of this prototype becomes its as-built vector
+    if row.as_built is not None and any(
+        not math.isclose(measured[k], row.as_built[k], abs_tol=1e-9) for k in measured
+    ):
+        raise InvalidEpisode(
+            f"{where}: metadata.design differs from {row.label}'s recorded as-built vector "
+            "(record a new design if the prototype was rebuilt)"
+        )
+    return row.id, None
+
+
+def _design_matching(project: Project, vector: dict[str, float], where: str) -> int:
+    space = project.design_space
+    try:
+        wanted = space.from_mapping(vector).vector
+    except InvalidDesign as exc:
+        raise InvalidEpisode(f"{where}: metadata.design: {exc}") from None
+    for row in project.store.designs():
+        if np.allclose(space.from_mapping(row.effective_params).vector, wanted, atol=1e-9):
+            return row.id
+    raise InvalidEpisode(
+        f"{where}: metadata.design matches no design of the project: record it with "
+        f"`coadapt-lab design add --json FILE` first ({json.dumps(vector)[:60]}...)"
+    )
+
+
+# from an adapter ----------------------------------------------------------------------------
+@dataclass
+class TrialReport:
+    episodes: list[dict[str, Any]] = field(default_factory=list)  # id, purpose, steps, return, policy
+    interrupted: bool = False
+
+
+def run_trials(
+    project: Project,
+    adapter: Any,
+    adapter_name: str,
+    n_episodes: int,
+    train: bool = True,
+    on_stored: EpisodeHook | None = None,
+    observer_for: Callable[[], Any] | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> TrialReport:
+    """N training episodes on the current design with the current policy (the population policy
+    for a design's first episodes), training after each, and a deterministic evaluation every
+    `schedule.eval_every` episodes. Ctrl-C keeps the episode in flight (truncated) and stops."""
+    store, schedule = project.store, project.config.schedule
+    row = store.current_design()
+    if row is None:
+        raise LabError(
+            "the project has no current design: run `coadapt-lab next-design` or `design add` first"
+        )
+    layout = episode_layout(project)
+    if (adapter.spec.n_obs, adapter.spec.n_act) != (layout.n_obs, layout.n_act):
+        raise AdapterError(
+            f"adapter spec has {adapter.spec.n_obs} observations and {adapter.spec.n_act} actions: "
+            f"expected {layout.n_obs} and {layout.n_act} for robot {layout.robot}"
+        )
+    if adapter.spec.can_mount:
+        adapter.mount(project.design_space.from_mapping(row.effective_params))
+    learner = Learner.open(project)
+    learner.catch_up()
+    scaled = learner.scaled_design(row.id)
+    report = TrialReport()
+    task = WalkForward()
+    for _ in range(n_episodes):
+        population = learner.acts_with_population(row.id)
+        n_stored = len(store.episode_summaries(row.id))
+        seed = int(np.random.default_rng([project.seed, row.id, n_stored]).integers(2**31))
+
+        def policy(obs: np.ndarray, population: bool = population) -> np.ndarray:
+            return learner.agent.act(obs, scaled, population=population, deterministic=False)
+
+        episode, interrupted = run_episode(
+            adapter,
+            policy,
+            seed,
+            task,
+            source=adapter_name,
+            observer=observer_for() if observer_for else None,
+        )
+        entry = _store_trial(
+            project, row.id, episode, "population" if population else "individual", on_stored
+        )
+        if entry:
+            report.episodes.append(entry)
+            learner.add_stored_episode(entry["id"])
+        if interrupted:
+            report.interrupted = True
+            break
+        metrics: dict[str, float] = {}
+        if train and entry:
+            try:
+                metrics = learner.train_round(entry["id"])
+            except KeyboardInterrupt:  # the last checkpoint stands; the round is redone next time
+                report.interrupted = True
+                break
+        if progress and entry:
+            progress({**entry, **metrics})
+        n_trained_here = store.counts()[row.id][0]
+        if schedule.eval_every and n_trained_here % schedule.eval_every == 0:
+            evaluation, interrupted = run_episode(
+                adapter,
+                lambda obs: learner.agent.act(obs, scaled, population=False, deterministic=True),
+                seed + 1,
+                task,
+                purpose="eval",
+                source=adapter_name,
+                observer=observer_for() if observer_for else None,
+            )
+            if not interrupted:
+                entry = _store_trial(project, row.id, evaluation, "individual-deterministic", on_stored)
+                if entry:
+                    report.episodes.append(entry)
+                    if progress:
+                        progress(entry)
+            else:
+                report.interrupted = True
+                break
+    return report
+
+
+def _store_trial(
+    project: Project, design_id: int, episode: Episode | None, policy: str, on_stored: EpisodeHook | None
+) -> dict[str, Any] | None:
+    if episode is None:
+        return None
+    episode = Episode(**{**episode.__dict__, "metadata": {**episode.metadata, "policy": policy}})
+    episode_id = store_episode(project, design_id, episode)
+    if on_stored:
+        on_stored(episode_id, episode)
+    return {
+        "id": episode_id,
+        "purpose": episode.purpose,
+        "steps": episode.n_steps,
+        "return": episode.episode_return,
+        "policy": policy,
+        "truncated": episode.truncated,
+    }
+
+
+def write_template(project: Project, path: Path, n_steps: int = 20) -> None:
+    """An example episode file: a short scripted tripod walk of the simulated robot on the
+    current (else the original) design, with base poses and no rewards (they are computed)."""
+    from datetime import UTC, datetime
+
+    from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+    from coadapt_lab.episode_file import write_episode_file
+    from coadapt_lab.gaits import tripod_action
+
+    row = project.store.current_design()
+    space = project.design_space
+    design = space.from_mapping(row.effective_params) if row else space.original()
+    adapter = DaisySimAdapter(
+        replace(project.config.sim, episode_steps=n_steps), project.config.project.robot
+    )
+    clock = iter(range(n_steps))
+    try:
+        adapter.mount(design)
+        episode, _ = run_episode(
+            adapter,
+            lambda obs: tripod_action(next(clock), adapter.spec.control_hz),
+            seed=0,
+            task=WalkForward(),
+        )
+    finally:
+        adapter.close()
+    assert episode is not None
+    metadata = {
+        "robot": project.config.project.robot,
+        "design_id": row.id if row else None,
+        "design": design.as_dict(),
+        "recorded_at": datetime.now(UTC).isoformat(timespec="seconds"),
+        "adapter": "daisy-sim (template)",
+    }
+    write_episode_file(path, episode, metadata, adapter.spec.control_hz, with_rewards=False)
