@@ -334,12 +334,14 @@ def next_design(
     replace: Annotated[bool, typer.Option(help="Propose anew although a proposal is unfinished.")] = False,
     force: Annotated[bool, typer.Option(help="Exploit even if the critic has seen few episodes.")] = False,
     adapter: Annotated[str, typer.Option(help="Simulation adapter for --strategy sim.")] = "daisy-sim",
+    no_record: Annotated[bool, typer.Option("--no-record", help="Do not update proposals.rrd.")] = False,
     project: ProjectOption = None,
     wait: WaitOption = False,
     as_json: JsonOption = False,
 ) -> None:
     """Propose the next prototype (Algorithm 1) and make it the current design."""
     from coadapt_lab.propose.proposer import ProposalOptions, propose_next
+    from coadapt_lab.recording import record_proposals
 
     with writing(project, wait) as opened:
         config = opened.config.proposal
@@ -355,6 +357,8 @@ def next_design(
         )
         with progress_bar("searching designs", as_json) as update:
             proposal = propose_next(opened, options, update)
+        if not proposal.reused and opened.config.recording.enabled and not no_record:
+            record_proposals(opened)
         report = proposal.as_dict(opened)
     if as_json:
         print_json(report)
@@ -424,9 +428,12 @@ def ingest_episodes(
 
 def _import_files(opened: Any, files: list[Path], train: bool, no_record: bool, as_json: bool) -> None:
     from coadapt_lab.ingest import import_files
+    from coadapt_lab.recording import episode_recorder
 
     with progress_bar("importing", as_json) as update:
-        report = import_files(opened, files, train, on_stored=_recorder(opened, no_record), progress=update)
+        report = import_files(
+            opened, files, train, on_stored=episode_recorder(opened, not no_record), progress=update
+        )
     if as_json:
         print_json(report.as_dict())
     else:
@@ -446,6 +453,7 @@ def _import_files(opened: Any, files: list[Path], train: bool, no_record: bool, 
 def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: bool, as_json: bool) -> None:
     from coadapt_lab.adapters.registry import open_adapter
     from coadapt_lab.ingest import run_trials
+    from coadapt_lab.recording import episode_recorder
 
     adapter = open_adapter(adapter_name, opened.config.project.robot, opened.config.sim)
     with progress_bar(f"trials on {adapter_name}", as_json) as update:
@@ -464,7 +472,13 @@ def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: 
 
         try:
             report = run_trials(
-                opened, adapter, adapter_name, n, train, on_stored=_recorder(opened, no_record), progress=show
+                opened,
+                adapter,
+                adapter_name,
+                n,
+                train,
+                on_stored=episode_recorder(opened, not no_record),
+                progress=show,
             )
         finally:
             adapter.close()
@@ -483,9 +497,36 @@ def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: 
         raise typer.Exit(130)
 
 
-def _recorder(opened: Any, no_record: bool) -> Any:
-    """The hook that logs each stored episode to rerun, or None when recording is off."""
-    return None
+@app.command()
+def view(
+    design: Annotated[Optional[int], typer.Option(help="All recorded episodes of this design.")] = None,
+    episode: Annotated[Optional[int], typer.Option(help="One recorded episode.")] = None,
+    proposals: Annotated[bool, typer.Option("--proposals", help="The proposals recording.")] = False,
+    print_only: Annotated[
+        bool, typer.Option("--print", help="Print the viewer command and the files instead of spawning it.")
+    ] = False,
+    project: ProjectOption = None,
+) -> None:
+    """Open the rerun viewer on the project's recordings (no lock needed)."""
+    import shlex
+    import subprocess
+
+    from coadapt_lab.project import open_project
+    from coadapt_lab.recording import recordings_to_view, viewer_command
+
+    with open_project(project) as opened:
+        files = recordings_to_view(opened, design, episode, proposals)
+    command = viewer_command(files)
+    if print_only:
+        out.print(shlex.join(command), markup=False, soft_wrap=True)
+        return
+    try:
+        subprocess.Popen(
+            command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
+    except OSError as exc:
+        raise LabError(f"cannot start the rerun viewer ({exc}); use --print for the command") from None
+    err.print(f"opened {len(files)} recording(s) in the rerun viewer")
 
 
 @episode_app.command("template")

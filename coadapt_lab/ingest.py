@@ -23,7 +23,7 @@ from coadapt_lab.rollout import run_episode
 from coadapt_lab.store import DesignRow, design_label
 from coadapt_lab.tasks import WalkForward
 
-EpisodeHook = Callable[[int, Episode], None]  # (episode id, episode) after it is stored
+EpisodeHook = Callable[[int, int, Episode], None]  # (episode id, design id, episode), once stored
 
 
 def episode_layout(project: Project) -> EpisodeLayout:
@@ -134,7 +134,7 @@ def import_files(
         episode_id = store_episode(project, design_id, parsed.episode, as_built)
         report.imported.append((str(path), episode_id))
         if on_stored:
-            on_stored(episode_id, parsed.episode)
+            on_stored(episode_id, design_id, parsed.episode)
         if train:
             learner = learner or Learner.open(project)
             learner.add_stored_episode(episode_id)
@@ -303,7 +303,7 @@ def _store_trial(
     episode = Episode(**{**episode.__dict__, "metadata": {**episode.metadata, "policy": policy}})
     episode_id = store_episode(project, design_id, episode)
     if on_stored:
-        on_stored(episode_id, episode)
+        on_stored(episode_id, design_id, episode)
     return {
         "id": episode_id,
         "purpose": episode.purpose,

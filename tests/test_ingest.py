@@ -25,8 +25,7 @@ from coadapt_lab.tasks import WalkForward
 
 def small(project, **extra):
     """Trials of 12 steps and a handful of updates: the test is about data, not learning."""
-    return configure(
-        project,
+    settings = dict(
         sim__episode_steps=12,
         sac__hidden_size=32,
         sac__batch_size=32,
@@ -34,8 +33,8 @@ def small(project, **extra):
         schedule__population_updates_per_episode=2,
         schedule__population_policy_episodes=1,
         schedule__eval_every=2,
-        **extra,
     )
+    return configure(project, **{**settings, **extra})
 
 
 @pytest.fixture

@@ -1,0 +1,122 @@
+"""Rerun recordings, read back with rerun's own reader: entities, step counts, rewards, link
+transforms against the model's forward kinematics and the simulation; the proposals recording;
+`view`; and that a recording failure never costs an episode."""
+
+import logging
+
+import numpy as np
+import pytest
+from conftest import assert_user_error, run_cli
+from test_ingest import episode_arrays, small, write_file
+
+from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.ingest import import_files, store_episode
+from coadapt_lab.project import start_design
+from coadapt_lab.propose.proposer import ProposalOptions, propose_next
+from coadapt_lab.recording import episode_path, read_recording, record_episode, record_proposals
+from coadapt_lab.robot import RobotModel
+from coadapt_lab.rollout import run_episode
+from coadapt_lab.tasks import WalkForward
+
+
+def column(batches, name):
+    return np.concatenate(
+        [np.asarray(b.column(name).to_pylist(), dtype=object) for b in batches if name in b.schema.names]
+    )
+
+
+def transforms(batches):
+    """(steps, 4, 4) from the Transform3D columns of a link's chunks, in step order."""
+    rows = []
+    for batch in batches:
+        if "step" not in batch.schema.names:
+            continue
+        steps = batch.column("step").to_pylist()
+        translations = batch.column("Transform3D:translation").to_pylist()
+        rotations = batch.column("Transform3D:mat3x3").to_pylist()
+        for step, t, r in zip(steps, translations, rotations):
+            m = np.eye(4)
+            m[:3, :3] = np.asarray(r[0]).reshape(3, 3, order="F")
+            m[:3, 3] = t[0]
+            rows.append((step, m))
+    rows.sort(key=lambda row: row[0])
+    return np.array([m for _, m in rows])
+
+
+@pytest.fixture
+def lab(project):
+    project = small(project, sim__episode_steps=25)
+    start_design(project, project.design_space.original().as_dict(), "initial")
+    return project
+
+
+def simulated_episode(project):
+    adapter = DaisySimAdapter(project.config.sim)
+    adapter.mount(project.design_space.original())
+    rng = np.random.default_rng(0)
+    episode, _ = run_episode(adapter, lambda obs: rng.uniform(-0.3, 0.3, 18), 0, WalkForward())
+    last_frames = adapter.link_world_frames()
+    adapter.close()
+    return episode, last_frames
+
+
+def test_a_simulated_episode_reads_back_with_its_steps_rewards_and_link_transforms(lab):
+    episode, sim_frames = simulated_episode(lab)
+    episode_id = store_episode(lab, 1, episode)
+    path = record_episode(lab, episode_id, 1, episode)
+    assert path == episode_path(lab.recordings_dir, 1, episode_id) and path.is_file()
+    data = read_recording(path)
+    model = RobotModel(lab.design_space.original(), "daisy")
+    for link in model.links:
+        assert f"/world/robot/{link.name.replace('/', '-')}" in data
+    for name in ("/reward", "/return", "/design", "/world/base_trajectory", "/joints/leg1/shoulder/target"):
+        assert name in data, sorted(data)
+    rewards = column(data["/reward"], "Scalars:scalars")
+    assert len(rewards) == episode.n_steps
+    assert np.allclose([r[0] for r in rewards], episode.rewards, atol=1e-6)
+    upper = transforms(data["/world/robot/leg3-upper"])
+    assert len(upper) == episode.n_steps + 1
+    for step in (0, episode.n_steps // 2, episode.n_steps):
+        expected = model.forward_kinematics(
+            episode.observations[step, :18].astype(float), episode.base_poses[step].astype(float)
+        )["leg3/upper"]
+        assert np.allclose(upper[step], expected, atol=1e-5)
+    assert np.allclose(upper[-1], sim_frames["leg3/upper"], atol=1e-4)  # and the simulation agrees
+
+
+def test_an_imported_robot_file_is_recorded_by_forward_kinematics(lab, tmp_path):
+    path = write_file(tmp_path / "robot.npz", episode_arrays(np.random.default_rng(0)))
+    report = import_files(lab, [path], train=False, on_stored=lambda e, d, ep: record_episode(lab, e, d, ep))
+    recorded = read_recording(episode_path(lab.recordings_dir, 1, report.imported[0][1]))
+    assert len(transforms(recorded["/world/robot/chassis"])) == 16
+
+
+def test_the_proposals_recording_holds_each_proposals_search(project):
+    project = small(project, proposal__pso_particles=20, proposal__pso_iterations=5)
+    propose_next(project, ProposalOptions("q", "pso", "random"))
+    project.store.set_design_status(1, "retired")
+    data = read_recording(record_proposals(project))
+    assert "/designs/params/front_upper" in data and "/proposals/design-0001/summary" in data
+
+
+def test_view_prints_the_files_and_names_a_corrupt_recording(lab):
+    episode, _ = simulated_episode(lab)
+    record_episode(lab, store_episode(lab, 1, episode), 1, episode)
+    result = run_cli("view", "--design", "1", "--print", "-p", str(lab.root))
+    assert result.returncode == 0 and "episode-0001.rrd" in result.stdout and "rerun" in result.stdout
+    (lab.recordings_dir / "design-0001" / "episode-0002.rrd").write_bytes(b"not a recording")
+    assert_user_error(
+        run_cli("view", "--design", "1", "--print", "-p", str(lab.root)), "episode-0002.rrd", "not a readable"
+    )
+    assert_user_error(run_cli("view", "--episode", "9", "--print", "-p", str(lab.root)), "episode-0009")
+
+
+def test_a_failed_recording_is_a_warning_and_the_episode_is_kept(lab, caplog):
+    lab.recordings_dir.rmdir()
+    lab.recordings_dir.write_text("a file where the folder should be")
+    episode, _ = simulated_episode(lab)
+    episode_id = store_episode(lab, 1, episode)
+    with caplog.at_level(logging.WARNING, logger="coadapt_lab"):
+        assert record_episode(lab, episode_id, 1, episode) is None
+    assert "could not record episode-0001" in caplog.text
+    assert lab.store.episode(episode_id).n_steps == episode.n_steps
