@@ -403,6 +403,50 @@ def _print_proposal(report: dict[str, Any]) -> None:
     err.print(f"Next: coadapt-lab export-parts {report['design_id']}, build it, then ingest-episodes")
 
 
+@app.command("export-parts")
+def export_parts(
+    design_id: Annotated[
+        Optional[int], typer.Argument(help="Design id (default: the current design).")
+    ] = None,
+    out_dir: Annotated[
+        Optional[Path], typer.Option("--out", help="Folder (default parts/design-NNNN).")
+    ] = None,
+    fmt: Annotated[str, typer.Option("--format", help="stl or 3mf.")] = "stl",
+    mode: Annotated[
+        str, typer.Option(help="solid (one printed part per segment) or tube (printed ends, cut tube).")
+    ] = "solid",
+    template: Annotated[
+        Optional[Path], typer.Option(help="A leg-segment template instead of cad/leg_segment.toml.")
+    ] = None,
+    project: ProjectOption = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Write fabrication meshes (mm) for every leg segment, bom.csv/bom.md and assembly.glb."""
+    from coadapt_lab.fabricate import SegmentTemplate, write_parts
+    from coadapt_lab.project import open_project
+
+    with open_project(project) as opened:
+        row = opened.store.design(design_id) if design_id is not None else opened.store.current_design()
+        if row is None:
+            raise LabError("the project has no current design: give a design id or run next-design")
+        design = opened.design_space.from_mapping(row.params)
+        folder = out_dir or opened.parts_dir / row.label
+        _, rows = write_parts(
+            design, row.label, opened.config.project.robot, folder, fmt, mode, SegmentTemplate.load(template)
+        )
+    too_big = [r["part"] for r in rows if r["fits printer bed"] == "no"]
+    if too_big:
+        err.print(f"warning: {', '.join(too_big)} do not fit the printer bed; try --mode tube")
+    if as_json:
+        print_json({"design_id": row.id, "folder": str(folder), "mode": mode, "format": fmt, "parts": rows})
+        return
+    table = Table(*[h for h in rows[0] if h != "files"])
+    for r in rows:
+        table.add_row(*[str(v) for k, v in r.items() if k != "files"])
+    out.print(table)
+    out.print(f"{row.label}: parts written to {folder}")
+
+
 @app.command("ingest-episodes")
 def ingest_episodes(
     files: Annotated[
