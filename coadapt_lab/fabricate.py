@@ -342,14 +342,15 @@ def _deterministic_3mf(data: bytes) -> bytes:
         for info in source.infolist():
             content = source.read(info)
             if info.filename.endswith(".model"):
-                digest = hashlib.sha256(re.sub(rb'UUID="[^"]*"', b"", content)).hexdigest()
-                counter = iter(range(1 << 30))
-                content = re.sub(
-                    rb'UUID="[^"]*"',
-                    lambda _: (
-                        f'UUID="{uuid.uuid5(uuid.NAMESPACE_URL, f"{digest}/{next(counter)}")}"'.encode()
-                    ),
-                    content,
-                )
+                content = _content_uuids(content)
             target.writestr(info, content)
     return buffer.getvalue()
+
+
+def _content_uuids(model_xml: bytes) -> bytes:
+    digest = hashlib.sha256(re.sub(rb'UUID="[^"]*"', b"", model_xml)).hexdigest()
+    parts = re.split(rb'UUID="[^"]*"', model_xml)
+    uuids = [
+        f'UUID="{uuid.uuid5(uuid.NAMESPACE_URL, f"{digest}/{i}")}"'.encode() for i in range(len(parts) - 1)
+    ]
+    return b"".join(part + (uuids[i] if i < len(uuids) else b"") for i, part in enumerate(parts))
