@@ -19,6 +19,7 @@ from rich.table import Table
 
 from coadapt_lab import __version__
 from coadapt_lab.errors import InvalidDesign, LabError
+from coadapt_lab.project import status_report
 
 app = typer.Typer(
     name="coadapt-lab",
@@ -604,6 +605,101 @@ def export_policy_command(
     with open_project(project) as opened:
         sidecar = export_design_policy(opened, design, fmt, out_path)
     out.print(f"wrote {out_path} and {sidecar}")
+
+
+@app.command()
+def run(
+    adapter: Annotated[
+        str, typer.Option(help="An adapter that mounts designs itself (a simulation).")
+    ] = "daisy-sim",
+    designs: Annotated[int, typer.Option(min=1, help="Stop once this many designs have their episodes.")] = 3,
+    preset: Annotated[
+        Optional[str], typer.Option(help="Create the project (-p DIR) with this preset if it does not exist.")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Seed of a project created here.")] = 0,
+    no_record: Annotated[bool, typer.Option("--no-record", help="Write no rerun recordings.")] = False,
+    project: ProjectOption = None,
+    wait: WaitOption = False,
+    as_json: JsonOption = False,
+) -> None:
+    """The main job: next-design -> export-parts -> ingest-episodes, until N designs are done.
+    Resumable: run it again after an interruption and it continues where the project stands."""
+    from coadapt_lab.main_job import run_coadaptation
+
+    if preset is not None:
+        _create_if_missing(project, preset, seed)
+    with writing(project, wait) as opened:
+        if preset is not None and preset != opened.config.project.preset:
+            raise LabError(
+                f"{opened.root} was created with preset {opened.config.project.preset!r}, not {preset!r}"
+            )
+
+        def show(entry: dict[str, Any]) -> None:
+            if not as_json:
+                err.print(
+                    f"  episode-{entry['id']:04d} {entry['purpose']:5s} {entry['steps']:4d} steps  "
+                    f"return {entry['return']:8.2f}",
+                    markup=False,
+                )
+
+        report = run_coadaptation(
+            opened,
+            adapter,
+            designs,
+            record=not no_record,
+            say=lambda m: err.print(m, markup=False),
+            on_episode=show,
+        )
+        summary = status_report(opened)
+    if as_json:
+        print_json(
+            {
+                "designs_done": report.designs_done,
+                "episodes_run": report.episodes_run,
+                "interrupted": report.interrupted,
+            }
+        )
+    else:
+        out.print(f"{len(report.designs_done)} designs done, {report.episodes_run} episodes run now")
+        best = max(
+            (d for d in summary["designs"] if d["best_return"] is not None),  # type: ignore[union-attr]
+            key=lambda d: d["best_return"],
+            default=None,
+        )
+        if best:
+            out.print(f"best so far: {best['label']} (return {best['best_return']:.2f})")
+    if report.interrupted:
+        err.print("interrupted: every stored episode is kept; run the same command to continue")
+        raise typer.Exit(130)
+
+
+def _create_if_missing(project: Path | None, preset: str, seed: int) -> None:
+    from coadapt_lab.project import init_project, is_project
+
+    if project is None:
+        raise typer.BadParameter(
+            "--preset creates a project: name its folder with -p DIR", param_hint="--preset"
+        )
+    if not is_project(project):
+        with init_project(project, robot="daisy", seed=seed, preset=preset):
+            err.print(f"created {project} (preset {preset}, seed {seed})")
+
+
+@app.command()
+def report(
+    out_dir: Annotated[
+        Optional[Path], typer.Option("--out", help="Folder (default: <project>/report).")
+    ] = None,
+    project: ProjectOption = None,
+) -> None:
+    """Write PNG plots (best return per design, learning curves, parameters, design space) and
+    report.md."""
+    from coadapt_lab.project import open_project
+    from coadapt_lab.report import write_report
+
+    with open_project(project) as opened:
+        written = write_report(opened, out_dir or opened.root / "report")
+    out.print(f"wrote {len(written)} files to {written[0].parent}; open {written[-1]}", soft_wrap=True)
 
 
 @app.command()

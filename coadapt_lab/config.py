@@ -119,15 +119,17 @@ PRESETS = ("paper", "quick")
 
 _QUICK_OVERRIDES: dict[str, dict[str, Any]] = {
     "schedule": dict(
-        episodes_initial_design=6,
-        episodes_per_design=4,
-        individual_updates_per_episode=60,
-        population_updates_per_episode=20,
+        n_initial_designs=2,  # so a three-design demo reaches an exploitation
+        population_training_after_designs=1,
+        episodes_initial_design=10,
+        episodes_per_design=8,
+        individual_updates_per_episode=150,
+        population_updates_per_episode=50,
         population_policy_episodes=2,
-        eval_every=3,
+        eval_every=4,
     ),
     "proposal": dict(
-        min_episodes_to_exploit=4, pso_particles=200, pso_iterations=50, sim_particles=6, sim_iterations=3
+        min_episodes_to_exploit=8, pso_particles=200, pso_iterations=50, sim_particles=6, sim_iterations=3
     ),
     "sim": dict(episode_steps=100),
 }

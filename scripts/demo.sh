@@ -1,13 +1,20 @@
 #!/usr/bin/env bash
-# The main job on the simulated Daisy, on a fresh project in ./demo-lab: create the project,
-# record the stock prototype, check the simulation adapter (conformance + a scripted walk), report.
+# The main job on the simulated Daisy, on a fresh project in ./demo-lab: three designs of the
+# quick preset (two initial designs, then one proposed by the learned critic), each with its
+# parts, trials and recordings; then the report.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=.venv/bin
 rm -rf demo-lab
-$BIN/coadapt-lab init demo-lab --robot daisy --seed 0 --preset quick
-$BIN/coadapt-lab design add -p demo-lab --param front_upper=0.325
-$BIN/coadapt-lab adapters
-$BIN/python -m coadapt_lab.adapters.smoke daisy-sim
+$BIN/coadapt-lab run -p demo-lab --preset quick --designs 3
+$BIN/coadapt-lab report -p demo-lab
 $BIN/coadapt-lab status -p demo-lab
-echo "Project in ./demo-lab. Next: coadapt-lab design show 1 -p demo-lab"
+cat <<'DONE'
+
+Project in ./demo-lab:
+  parts        demo-lab/parts/design-NNNN/   (STL per segment, bom.md, assembly.glb)
+  recordings   demo-lab/recordings/          (rerun: coadapt-lab view -p demo-lab)
+  report       demo-lab/report/report.md     (plots of the designs and the learning)
+Next: coadapt-lab next-design -p demo-lab     (propose design 4), or
+      coadapt-lab run -p demo-lab --designs 5 (carry on where it stands)
+DONE

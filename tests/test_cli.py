@@ -146,7 +146,9 @@ def test_train_catches_up_on_stored_episodes(tmp_path):
     result = run_cli("train", "--updates", "3", "--json", "-p", str(tmp_path / "lab"))
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    per_episode = 60  # the quick preset's individual updates per episode
+    from coadapt_lab.config import make_config
+
+    per_episode = make_config("daisy", 0, "quick").schedule.individual_updates_per_episode
     assert report["rounds"] == 2 and report["individual_updates"] == 2 * per_episode + 3
     again = json.loads(run_cli("train", "--json", "-p", str(tmp_path / "lab")).stdout)
     assert again["rounds"] == 0

@@ -81,6 +81,8 @@ def learning_project(project):
         sac__batch_size=128,
         sac__lr=1e-3,
         sac__gamma=0.05,  # nearly a bandit: Q is about the step's reward
+        schedule__n_initial_designs=5,
+        schedule__population_training_after_designs=3,
         schedule__individual_updates_per_episode=0,
         schedule__population_updates_per_episode=40,
         schedule__episodes_initial_design=2,
@@ -111,6 +113,7 @@ def trained(trained_template, tmp_path):
 
 
 def test_the_first_five_designs_are_the_original_and_four_seeded_random_ones(project, tmp_path):
+    project = configure(project, schedule__n_initial_designs=5, schedule__episodes_initial_design=6)
     proposed, rng = [], np.random.default_rng(0)
     for _ in range(5):
         proposal = propose_next(project, ProposalOptions("q", "pso", "random"))
