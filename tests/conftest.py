@@ -20,12 +20,26 @@ def project(tmp_path: Path):
         yield opened
 
 
+CLI = [sys.executable, "-c", "from coadapt_lab.cli import main; main()"]
+
+
+def cli_env(extra: dict | None = None) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "COADAPT_PROJECT"}
+    return {**env, "NO_COLOR": "1", "PYTHONUNBUFFERED": "1", **(extra or {})}
+
+
+def spawn_cli(*args: str) -> subprocess.Popen:
+    """Start the console entry point without waiting (to signal or kill it); stderr is piped."""
+    return subprocess.Popen(
+        [*CLI, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=cli_env()
+    )
+
+
 def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None) -> subprocess.CompletedProcess:
     """Run the real console entry point in a subprocess, as a user would."""
-    full_env = {k: v for k, v in os.environ.items() if k != "COADAPT_PROJECT"}
-    full_env.update({"NO_COLOR": "1", **(env or {})})
+    full_env = cli_env(env)
     return subprocess.run(
-        [sys.executable, "-c", "from coadapt_lab.cli import main; main()", *args],
+        [*CLI, *args],
         cwd=cwd,
         env=full_env,
         capture_output=True,

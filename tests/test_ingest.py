@@ -4,15 +4,12 @@ the policy export reproduced by onnxruntime."""
 
 import hashlib
 import json
-import os
 import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
-from conftest import assert_user_error, configure, run_cli
+from conftest import assert_user_error, configure, run_cli, spawn_cli
 
 from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
 from coadapt_lab.episode_file import write_episode_file
@@ -252,25 +249,8 @@ def test_a_file_carrying_a_measured_vector_records_it_as_built(lab, tmp_path):
 
 # crash safety -------------------------------------------------------------------------------
 def ingest_process(root, *extra):
-    env = {k: v for k, v in os.environ.items() if k != "COADAPT_PROJECT"}
-    return subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            "from coadapt_lab.cli import main; main()",
-            "ingest-episodes",
-            "--adapter",
-            "daisy-sim",
-            "--episodes",
-            "200",
-            "-p",
-            str(root),
-            *extra,
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**env, "NO_COLOR": "1", "PYTHONUNBUFFERED": "1"},
+    return spawn_cli(
+        "ingest-episodes", "--adapter", "daisy-sim", "--episodes", "200", "-p", str(root), *extra
     )
 
 

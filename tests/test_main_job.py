@@ -2,15 +2,12 @@
 with the designs, episodes, checkpoints, parts and recordings the budget implies; a kill -9
 mid-way and a re-run give the same final counts; `report` writes non-blank PNGs and report.md."""
 
-import os
 import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
-from conftest import configure, run_cli
+from conftest import configure, run_cli, spawn_cli
 
 from coadapt_lab.project import init_project, open_project
 
@@ -71,23 +68,7 @@ def test_run_completes_the_budget_and_a_kill_and_rerun_end_the_same(tiny, tmp_pa
     assert straight["untrained"] == [] and straight["checkpoints"] >= 3
 
     twin = tmp_path / "twin"
-    env = {k: v for k, v in os.environ.items() if k != "COADAPT_PROJECT"}
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            "from coadapt_lab.cli import main; main()",
-            "run",
-            "--designs",
-            str(N_DESIGNS),
-            "-p",
-            str(twin),
-        ],
-        stderr=subprocess.PIPE,
-        stdout=subprocess.DEVNULL,
-        text=True,
-        env={**env, "NO_COLOR": "1", "PYTHONUNBUFFERED": "1"},
-    )
+    process = spawn_cli("run", "--designs", str(N_DESIGNS), "-p", str(twin))
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         line = process.stderr.readline()
