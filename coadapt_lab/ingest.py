@@ -213,7 +213,6 @@ def run_trials(
     n_episodes: int,
     train: bool = True,
     on_stored: EpisodeHook | None = None,
-    observer_for: Callable[[], Any] | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
 ) -> TrialReport:
     """N training episodes on the current design with the current policy (the population policy
@@ -252,7 +251,6 @@ def run_trials(
             seed,
             task,
             source=adapter_name,
-            observer=observer_for() if observer_for else None,
         )
         entry = _store_trial(
             project, row.id, episode, "population" if population else "individual", on_stored
@@ -281,7 +279,6 @@ def run_trials(
                 task,
                 purpose="eval",
                 source=adapter_name,
-                observer=observer_for() if observer_for else None,
             )
             if not interrupted:
                 entry = _store_trial(project, row.id, evaluation, "individual-deterministic", on_stored)

@@ -4,7 +4,6 @@ Episode with the task's rewards (computed from base poses, as for files recorded
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 import numpy as np
 
@@ -13,7 +12,6 @@ from coadapt_lab.episodes import Episode
 from coadapt_lab.tasks import WalkForward
 
 Policy = Callable[[np.ndarray], np.ndarray]  # observation -> action in [-1, 1]
-StepObserver = Callable[[int, np.ndarray, dict[str, Any]], None]  # (step, observation, info)
 
 
 def run_episode(
@@ -23,25 +21,20 @@ def run_episode(
     task: WalkForward,
     purpose: str = "train",
     source: str = "adapter",
-    observer: StepObserver | None = None,
 ) -> tuple[Episode | None, bool]:
     """(episode, interrupted). Ctrl-C during a step ends the trial early: the steps taken so far
     come back as a truncated episode (None when there were none) and `interrupted` is True."""
     observation, info = adapter.reset(seed)
     observations, actions, poses = [observation], [], [info["base_pose"]]
-    if observer:
-        observer(0, observation, info)
     terminated, interrupted, n_clipped = False, False, 0
     try:
-        for t in range(adapter.spec.episode_steps):
+        for _ in range(adapter.spec.episode_steps):
             action = np.asarray(policy(observation), dtype=np.float32)
             observation, info = adapter.step(action)
             observations.append(observation)
             actions.append(action)
             poses.append(info["base_pose"])
             n_clipped += int(info.get("n_clipped", 0))
-            if observer:
-                observer(t + 1, observation, info)
             if info["terminated"]:
                 terminated = True
                 break
