@@ -51,6 +51,8 @@ def read_episode_file(path: Path, layout: EpisodeLayout, task: WalkForward) -> E
     def fail(message: str) -> InvalidEpisode:
         return InvalidEpisode(f"{path}: {message}")
 
+    if not path.is_file():
+        raise fail("no such file" if not path.exists() else "not a file: expected an .npz episode file")
     try:
         data = path.read_bytes()
         with np.load(io.BytesIO(data), allow_pickle=False) as archive:

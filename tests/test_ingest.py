@@ -136,6 +136,7 @@ def bad_files(tmp_path, rng):
     not_npz = tmp_path / "notes.npz"
     not_npz.write_text("this is not an episode")
     cases.append(("not an npz", not_npz, ["not a readable .npz"]))
+    cases.append(("missing", tmp_path / "missing.npz", ["no such file"]))
     truncated = write_file(tmp_path / "truncated.npz", good)
     truncated.write_bytes(truncated.read_bytes()[:200])
     cases.append(("truncated", truncated, ["not a readable .npz"]))
