@@ -94,8 +94,6 @@ def export_design_policy(project: Any, design_id: int | None, fmt: str, out: Pat
     design = space.from_mapping(row.effective_params)
     model = RobotModel(design, config.project.robot)
     policy = DeployedPolicy(agent.individual.actor, space.to_unit(design.vector), model)
-    from coadapt_lab.adapters.daisy_sim import observation_names
-
     description = {
         "format": fmt,
         "design_id": row.id,
@@ -104,7 +102,7 @@ def export_design_policy(project: Any, design_id: int | None, fmt: str, out: Pat
         "input": {
             "name": "observation",
             "shape": ["batch", layout.n_obs],
-            "layout": list(observation_names(model.joint_names)),
+            "layout": list(model.observation_names),
         },
         "output": {
             "name": "joint_targets",

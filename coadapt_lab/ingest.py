@@ -28,13 +28,12 @@ EpisodeHook = Callable[[int, int, Episode], None]  # (episode id, design id, epi
 
 def episode_layout(project: Project) -> EpisodeLayout:
     """The observation and action sizes of the project's robot (its adapter spec)."""
-    from coadapt_lab.adapters.daisy_sim import observation_names
     from coadapt_lab.robot import RobotModel
 
     model = RobotModel(project.design_space.original(), project.config.project.robot)
     return EpisodeLayout(
         robot=project.config.project.robot,
-        n_obs=len(observation_names(model.joint_names)),
+        n_obs=len(model.observation_names),
         n_act=model.n_joints,
         max_steps=project.config.ingest.max_episode_steps,
     )

@@ -307,6 +307,16 @@ class RobotModel:
         return [j.name for j in self.joints]
 
     @property
+    def observation_names(self) -> tuple[str, ...]:
+        """The robot's observation layout (DESIGN.md §5), the same for the simulation, the
+        robot's adapter and episode files."""
+        return tuple(
+            [f"{j}/position" for j in self.joint_names]
+            + [f"{j}/velocity" for j in self.joint_names]
+            + ["base/vx", "base/vy", "base/vz", "base/roll", "base/pitch", "base/yaw", "base/height"]
+        )
+
+    @property
     def total_mass(self) -> float:
         return sum(link.inertial.mass for link in self.links)
 

@@ -49,14 +49,6 @@ POSITION_GAIN = 0.3  # PyBullet motor position gain (dimensionless ERP-like fact
 VELOCITY_GAIN = 1.0
 
 
-def observation_names(joint_names: list[str]) -> tuple[str, ...]:
-    return tuple(
-        [f"{j}/position" for j in joint_names]
-        + [f"{j}/velocity" for j in joint_names]
-        + ["base/vx", "base/vy", "base/vz", "base/roll", "base/pitch", "base/yaw", "base/height"]
-    )
-
-
 class DaisySimAdapter:
     """HardwareAdapter for the simulated Daisy; also the engine of the Gymnasium environment."""
 
@@ -68,7 +60,7 @@ class DaisySimAdapter:
         self.n_substeps = max(1, round(self.config.physics_hz / self.config.control_hz))
         original = RobotModel(self.design_space.original(), robot)
         self.spec = AdapterSpec(
-            observation_names=observation_names(original.joint_names),
+            observation_names=original.observation_names,
             action_names=tuple(f"{j}/target" for j in original.joint_names),
             control_hz=self.config.control_hz,
             episode_steps=self.config.episode_steps,

@@ -48,8 +48,8 @@ class Learner:
         """The learner for a project's robot, sized from its robot description."""
         from coadapt_lab.robot import RobotModel
 
-        n_joints = RobotModel(project.design_space.original(), project.config.project.robot).n_joints
-        return cls(project, n_obs=2 * n_joints + 7, n_act=n_joints)
+        model = RobotModel(project.design_space.original(), project.config.project.robot)
+        return cls(project, n_obs=len(model.observation_names), n_act=model.n_joints)
 
     # data --------------------------------------------------------------------------------
     def scaled_design(self, design_id: int) -> np.ndarray:
