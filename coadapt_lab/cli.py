@@ -19,7 +19,6 @@ from rich.table import Table
 
 from coadapt_lab import __version__
 from coadapt_lab.errors import InvalidDesign, LabError
-from coadapt_lab.project import status_report
 
 app = typer.Typer(
     name="coadapt-lab",
@@ -625,6 +624,7 @@ def run(
     """The main job: next-design -> export-parts -> ingest-episodes, until N designs are done.
     Resumable: run it again after an interruption and it continues where the project stands."""
     from coadapt_lab.main_job import run_coadaptation
+    from coadapt_lab.project import status_report
 
     if preset is not None:
         _create_if_missing(project, preset, seed)
