@@ -341,7 +341,7 @@ def next_design(
 ) -> None:
     """Propose the next prototype (Algorithm 1) and make it the current design."""
     from coadapt_lab.propose.proposer import ProposalOptions, propose_next
-    from coadapt_lab.recording import record_proposals
+    from coadapt_lab.recording import record_proposals, recording_on
 
     with writing(project, wait) as opened:
         config = opened.config.proposal
@@ -357,7 +357,7 @@ def next_design(
         )
         with progress_bar("searching designs", as_json) as update:
             proposal = propose_next(opened, options, update)
-        if not proposal.reused and opened.config.recording.enabled and not no_record:
+        if not proposal.reused and recording_on(opened, not no_record):
             record_proposals(opened)
         report = proposal.as_dict(opened)
     if as_json:
@@ -426,9 +426,7 @@ def export_parts(
     from coadapt_lab.project import open_project
 
     with open_project(project) as opened:
-        row = opened.store.design(design_id) if design_id is not None else opened.store.current_design()
-        if row is None:
-            raise LabError("the project has no current design: give a design id or run next-design")
+        row = opened.store.design_or_current(design_id)
         design = opened.design_space.from_mapping(row.params)
         folder = out_dir or opened.parts_dir / row.label
         _, rows = write_parts(
@@ -494,6 +492,14 @@ def _import_files(opened: Any, files: list[Path], train: bool, no_record: bool, 
         raise typer.Exit(1)
 
 
+def episode_line(entry: dict[str, Any]) -> str:
+    """One stored trial, as the progress of ingest-episodes and run shows it."""
+    return (
+        f"episode-{entry['id']:04d} {entry['purpose']:5s} {entry['steps']:4d} steps  "
+        f"return {entry['return']:8.2f}  ({entry['policy']} policy)"
+    )
+
+
 def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: bool, as_json: bool) -> None:
     from coadapt_lab.adapters.registry import open_adapter
     from coadapt_lab.ingest import run_trials
@@ -508,11 +514,7 @@ def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: 
                 done[0] += 1
                 update(done[0], n)
             if not as_json:
-                err.print(
-                    f"episode-{entry['id']:04d} {entry['purpose']:5s} {entry['steps']:4d} steps  "
-                    f"return {entry['return']:8.2f}  ({entry['policy']} policy)",
-                    markup=False,
-                )
+                err.print(episode_line(entry), markup=False)
 
         try:
             report = run_trials(
@@ -636,11 +638,7 @@ def run(
 
         def show(entry: dict[str, Any]) -> None:
             if not as_json:
-                err.print(
-                    f"  episode-{entry['id']:04d} {entry['purpose']:5s} {entry['steps']:4d} steps  "
-                    f"return {entry['return']:8.2f}",
-                    markup=False,
-                )
+                err.print("  " + episode_line(entry), markup=False)
 
         report = run_coadaptation(
             opened,

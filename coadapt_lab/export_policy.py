@@ -79,9 +79,7 @@ def export_design_policy(project: Any, design_id: int | None, fmt: str, out: Pat
     from coadapt_lab.learn.checkpoints import load_latest
 
     store, space, config = project.store, project.design_space, project.config
-    row = store.design(design_id) if design_id is not None else store.current_design()
-    if row is None:
-        raise LabError("the project has no current design: name one with --design N")
+    row = store.design_or_current(design_id)
     found = load_latest(store, project.networks_dir, row.id)
     if found is None:
         raise LabError(f"{row.label} has no trained policy yet: ingest episodes for it first")

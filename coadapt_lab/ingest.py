@@ -136,7 +136,7 @@ def import_files(
             on_stored(episode_id, design_id, parsed.episode)
         if train:
             learner = learner or Learner.open(project)
-            learner.add_stored_episode(episode_id)
+            learner.add_stored_episode(episode_id, design_id, parsed.episode)
             report.trained_rounds += learner.catch_up()
         if progress:
             progress(done, len(files))
@@ -244,19 +244,13 @@ def run_trials(
         def policy(obs: np.ndarray, population: bool = population) -> np.ndarray:
             return learner.agent.act(obs, scaled, population=population, deterministic=False)
 
-        episode, interrupted = run_episode(
-            adapter,
-            policy,
-            seed,
-            task,
-            source=adapter_name,
-        )
+        episode, interrupted = run_episode(adapter, policy, seed, task, source=adapter_name)
         entry = _store_trial(
             project, row.id, episode, "population" if population else "individual", on_stored
         )
         if entry:
             report.episodes.append(entry)
-            learner.add_stored_episode(entry["id"])
+            learner.add_stored_episode(entry["id"], row.id, episode)
         if interrupted:
             report.interrupted = True
             break

@@ -21,7 +21,7 @@ from coadapt_lab.ingest import run_trials
 from coadapt_lab.project import Project
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
 from coadapt_lab.propose.schedule import SCHEDULED_ORIGINS, episode_budget
-from coadapt_lab.recording import episode_recorder, record_proposals
+from coadapt_lab.recording import episode_recorder, record_proposals, recording_on
 
 Say = Callable[[str], None]
 
@@ -70,7 +70,7 @@ def run_coadaptation(
             if row is None:
                 proposal = propose_next(project, options)
                 row = proposal.row
-                if not proposal.reused and record:
+                if not proposal.reused and recording_on(project, record):
                     record_proposals(project)
             say(f"{row.label}: {row.origin} ({row.proposer.get('strategy', row.origin)})")
             parts_dir = project.parts_dir / row.label

@@ -86,9 +86,15 @@ def record_episode(project: Any, episode_id: int, design_id: int, episode: Episo
         return None
 
 
-def episode_recorder(project: Any, enabled: bool) -> Any:
+def recording_on(project: Any, requested: bool) -> bool:
+    """Recording is on unless coadapt.toml (`recording.enabled`) or the command (`--no-record`)
+    turns it off."""
+    return requested and project.config.recording.enabled
+
+
+def episode_recorder(project: Any, requested: bool) -> Any:
     """The ingest hook that records each stored episode, or None when recording is off."""
-    if not (enabled and project.config.recording.enabled):
+    if not recording_on(project, requested):
         return None
 
     def record(episode_id: int, design_id: int, episode: Episode) -> None:
@@ -138,7 +144,7 @@ def _log_episode(rec: rr.RecordingStream, model: RobotModel, design: Any, episod
     rewards = episode.rewards.astype(np.float64)
     rec.send_columns("reward", indexes=step_indexes, columns=rr.Scalars.columns(scalars=rewards))
     rec.send_columns("return", indexes=step_indexes, columns=rr.Scalars.columns(scalars=np.cumsum(rewards)))
-    targets = np.array([model.action_to_positions(a) for a in episode.actions.astype(np.float64)])
+    targets = model.action_to_positions(episode.actions.astype(np.float64))
     for j, name in enumerate(model.joint_names):
         rec.send_columns(
             f"joints/{name}/target", indexes=step_indexes, columns=rr.Scalars.columns(scalars=targets[:, j])

@@ -213,6 +213,15 @@ class Store:
         )
         return _design_row(rows[0]) if rows else None
 
+    def design_or_current(self, design_id: int | None) -> DesignRow:
+        """The design named, else the current one; NotFound when there is neither."""
+        if design_id is not None:
+            return self.design(design_id)
+        current = self.current_design()
+        if current is None:
+            raise NotFound("the project has no current design: name one, or run `coadapt-lab next-design`")
+        return current
+
     def set_design_status(self, design_id: int, status: str, reason: str | None = None) -> None:
         assert status in STATUSES
         self.design(design_id)

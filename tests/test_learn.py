@@ -152,7 +152,7 @@ def run_episodes(project, space, seeds, learner=None):
     learner = learner or Learner.open(project)
     for seed in seeds:
         episode_id = store_scripted_episode(project, space, seed)
-        learner.add_stored_episode(episode_id)
+        learner.add_stored_episode(episode_id, *project.store.episode_with_design(episode_id))
         learner.train_round(episode_id)
     return learner
 

@@ -25,7 +25,7 @@ from coadapt_lab.urdf import urdf_path
 
 
 @contextmanager
-def quiet_stdout(fd: int = 1) -> Iterator[None]:
+def silenced(fd: int = 1) -> Iterator[None]:
     """Silence C-level writes to a file descriptor (PyBullet's banners) for the duration."""
     (sys.stdout if fd == 1 else sys.stderr).flush()
     saved = os.dup(fd)
@@ -39,7 +39,7 @@ def quiet_stdout(fd: int = 1) -> Iterator[None]:
         os.close(devnull)
 
 
-with quiet_stdout(1), quiet_stdout(2):  # the import prints a build-time banner
+with silenced(1), silenced(2):  # the import prints a build-time banner
     import pybullet
     from pybullet_utils import bullet_client
 
@@ -78,7 +78,7 @@ class DaisySimAdapter:
         design = self.design_space.validate(design.values)
         self.model = RobotModel(design, self.robot)
         if self._client is None:
-            with quiet_stdout():  # PyBullet's C code prints to stdout, which is for data
+            with silenced():  # PyBullet's C code prints to stdout, which is for data
                 self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         p = self._client
         p.resetSimulation()

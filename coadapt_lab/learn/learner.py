@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from coadapt_lab.episodes import Episode
 from coadapt_lab.learn.agent import CoadaptationAgent
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.checkpoints import load_latest, save_checkpoint
@@ -121,9 +122,9 @@ class Learner:
         self.checkpoint(self.last_trained_episode or None)
         return metrics
 
-    def add_stored_episode(self, episode_id: int) -> None:
-        """Append an episode just stored (the buffers grow without a rebuild)."""
-        design_id, episode = self.project.store.episode_with_design(episode_id)
+    def add_stored_episode(self, episode_id: int, design_id: int, episode: Episode) -> None:
+        """Append a training episode the caller has just stored, as it holds it: the buffers grow
+        without a rebuild or a read back. The design input is refreshed (it may be as built now)."""
         self.replay.set_design(design_id, self.scaled_design(design_id))
         self._add(episode_id, design_id, episode.arrays(), episode.terminated)
 

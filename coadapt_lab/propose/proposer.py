@@ -136,6 +136,8 @@ class DesignSearch:
         self.space = project.design_space
         self.rng, self.progress = rng, progress
         self._learner: Learner | None = None
+        self._start_states: np.ndarray | None = None
+        self._exact: QObjective | None = None
 
     @property
     def learner(self) -> Learner:
@@ -182,23 +184,28 @@ class DesignSearch:
             )
         return True, ""
 
-    def _start_states(self) -> np.ndarray:
-        states, _ = self.learner.replay.start_states()
-        n = min(self.config.n_start_states, len(states))
-        return states[np.sort(self.rng.choice(len(states), n, replace=False))]
-
     def _q_objective(self, dtype: torch.dtype) -> QObjective:
-        return QObjective(self.learner.agent.population, self._start_states(), self.space.to_unit, dtype)
+        """Eq. 5 over the one batch of start states drawn for this proposal, so the search, its
+        re-scoring and every reported value compare like for like."""
+        if self._start_states is None:
+            states, _ = self.learner.replay.start_states()
+            n = min(self.config.n_start_states, len(states))
+            self._start_states = states[np.sort(self.rng.choice(len(states), n, replace=False))]
+        return QObjective(self.learner.agent.population, self._start_states, self.space.to_unit, dtype)
+
+    @property
+    def exact(self) -> QObjective:
+        """The fp32 objective every proposal and reported value is scored with."""
+        if self._exact is None:
+            self._exact = self._q_objective(torch.float32)
+        return self._exact
 
     def _exploit_by_critic(self, details: dict[str, Any]) -> np.ndarray:
         ready, why = self._critic_ready()
         if not ready and not self.options.force:
             raise ProposalRefused(f"{why}; ingest more episodes, or use --force")
-        states_rng_state = self.rng.bit_generator.state
         search_dtype = compute_dtype(self.project.config.sac.matmul_precision)
         fast = self._q_objective(search_dtype)
-        self.rng.bit_generator.state = states_rng_state  # the same start states for the rescoring
-        exact = self._q_objective(torch.float32)
         result = self._optimise(self._penalised(fast), self._pso_settings(), self.options.optimizer)
         details.update(
             strategy="q",
@@ -206,7 +213,7 @@ class DesignSearch:
             search_dtype=str(search_dtype).removeprefix("torch."),
             n_start_states=len(fast.states),
         )
-        return self._finish(result, self._penalised(exact), details)
+        return self._finish(result, self._penalised(self.exact), details)
 
     def _exploit_by_simulation(self, details: dict[str, Any]) -> np.ndarray:
         from coadapt_lab.adapters.registry import open_adapter
@@ -299,9 +306,11 @@ class DesignSearch:
 
     # exploration -------------------------------------------------------------------------
     def _explore(self, designs: list[DesignRow], details: dict[str, Any]) -> np.ndarray:
-        strategy = self.options.exploration if self.options.strategy != "random" else "random"
-        details.update(strategy="random" if self.options.strategy == "random" else f"explore-{strategy}")
-        if strategy == "random":
+        if self.options.strategy == "random":
+            details.update(strategy="random")
+            return random_design(self.constraints, self.rng)
+        details.update(strategy=f"explore-{self.options.exploration}")
+        if self.options.exploration == "random":
             return random_design(self.constraints, self.rng)
         chosen = np.array(
             [self.space.from_mapping(d.params).vector for d in designs if d.status != "abandoned"]
@@ -319,7 +328,7 @@ class DesignSearch:
         """The population critic's objective for a design, when it has been trained."""
         if self.learner.agent.population.n_updates == 0 or not len(self.learner.episode_design):
             return None
-        return float(self._q_objective(torch.float32)(vector[None])[0])
+        return float(self.exact(vector[None])[0])
 
     def _current_design_value(self, designs: list[DesignRow]) -> dict[str, Any] | None:
         tested = [d for d in designs if d.status in ("active", "retired")]
