@@ -98,6 +98,9 @@ def test_the_cli_writes_the_parts_folder_and_the_bom(project):
 
 def test_bad_input_is_refused_and_nothing_is_written(project, tmp_path):
     root = str(project.root)
+    assert_user_error(run_cli("export-parts", "-p", root), "no current design")
+    out = str(tmp_path / "policy.onnx")
+    assert_user_error(run_cli("export-policy", "--out", out, "-p", root), "no current design")
     assert_user_error(run_cli("export-parts", "7", "-p", root), "design-0007 does not exist")
     empty = project.store.add_design({}, "manual")
     assert_user_error(run_cli("export-parts", str(empty), "-p", root), "missing")
@@ -111,4 +114,4 @@ def test_bad_input_is_refused_and_nothing_is_written(project, tmp_path):
     assert_user_error(run_cli("export-parts", "--template", str(broken), "-p", root), "thickness", "positive")
     broken.write_text(text.replace("bolt_count = 4\n", ""))
     assert_user_error(run_cli("export-parts", "--template", str(broken), "-p", root), "bolt_count is missing")
-    assert list((project.root / "parts").iterdir()) == []
+    assert list((project.root / "parts").iterdir()) == [] and not (tmp_path / "policy.onnx").exists()
