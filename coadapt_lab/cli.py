@@ -108,8 +108,8 @@ def init(
 
 @app.command()
 def status(project: ProjectOption = None, as_json: JsonOption = False) -> None:
-    """Show the project: robot, seed, designs with their episodes and best returns, totals."""
-    from coadapt_lab.project import open_project, status_report
+    """Show the project: robot, seed, designs with their episodes and best evaluations, totals."""
+    from coadapt_lab.project import best_design, headline, open_project, status_report
 
     with open_project(project) as opened:
         report = status_report(opened)
@@ -120,7 +120,7 @@ def status(project: ProjectOption = None, as_json: JsonOption = False) -> None:
         f"[bold]{report['project']}[/]  robot {report['robot']}  seed {report['seed']}  "
         f"preset {report['preset']}"
     )
-    table = Table("design", "origin", "status", "episodes", "best return", "predicted")
+    table = Table("design", "origin", "status", "episodes", "best evaluation", "predicted")
     for d in report["designs"]:  # type: ignore[union-attr]
         marker = " *" if d["id"] == report["current_design"] else ""
         table.add_row(
@@ -128,10 +128,13 @@ def status(project: ProjectOption = None, as_json: JsonOption = False) -> None:
             d["origin"],
             d["status"],
             str(d["episodes"]),
-            "-" if d["best_return"] is None else f"{d['best_return']:.2f}",
+            headline(d["best_evaluation"]) if d["best_evaluation"] else "-",
             "-" if d["predicted_objective"] is None else f"{d['predicted_objective']:.2f}",
         )
     out.print(table)
+    best = best_design(report["designs"])  # type: ignore[arg-type]
+    if best:
+        out.print(f"best design: {best['label']} ({headline(best['best_evaluation'])})")
     totals = report["totals"]
     out.print(
         f"{totals['designs']} designs, {totals['episodes']} episodes, "  # type: ignore[index]
@@ -148,8 +151,10 @@ def design_add(
     project: ProjectOption = None,
     wait: WaitOption = False,
 ) -> None:
-    """Record a manual design (a prototype the lab built by its own choice) and make it current."""
+    """Record a manual design (a prototype the lab built by its own choice) and make it current.
+    Warns when the design cannot stand and hold a tripod (`coadapt_lab.support`)."""
     from coadapt_lab.project import start_design
+    from coadapt_lab.support import check_support
 
     with writing(project, wait) as opened:
         space = opened.design_space
@@ -164,8 +169,15 @@ def design_add(
                 raise InvalidDesign(f"{json_file}: {exc}") from None
         else:
             design = space.from_mapping(parse_params(param), base=space.original())
+        support = check_support(design, opened.config.project.robot, opened.config.proposal.min_clearance)
         design_id = start_design(opened, design.as_dict(), "manual")
     out.print(f"design-{design_id:04d} recorded (manual)")
+    if not support.stands:
+        err.print(
+            f"warning: design-{design_id:04d} cannot carry itself: {support.reason} "
+            f"(torque margin {support.torque_margin:.2f})",
+            markup=False,
+        )
 
 
 @design_app.command("show")
@@ -626,7 +638,7 @@ def run(
     """The main job: next-design -> export-parts -> ingest-episodes, until N designs are done.
     Resumable: run it again after an interruption and it continues where the project stands."""
     from coadapt_lab.main_job import run_coadaptation
-    from coadapt_lab.project import status_report
+    from coadapt_lab.project import best_design, headline, status_report
 
     if preset is not None:
         _create_if_missing(project, preset, seed)
@@ -659,13 +671,9 @@ def run(
         )
     else:
         out.print(f"{len(report.designs_done)} designs done, {report.episodes_run} episodes run now")
-        best = max(
-            (d for d in summary["designs"] if d["best_return"] is not None),  # type: ignore[union-attr]
-            key=lambda d: d["best_return"],
-            default=None,
-        )
+        best = best_design(summary["designs"])  # type: ignore[arg-type]
         if best:
-            out.print(f"best so far: {best['label']} (return {best['best_return']:.2f})")
+            out.print(f"best so far: {best['label']} ({headline(best['best_evaluation'])})")
     if report.interrupted:
         err.print("interrupted: every stored episode is kept; run the same command to continue")
         raise typer.Exit(130)

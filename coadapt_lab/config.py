@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from coadapt_lab.errors import ConfigError
+from coadapt_lab.tasks import WalkForward
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,8 @@ class ProposalConfig:
     min_episodes_to_exploit: int = 10
     length_resolution: float = 0.0  # m; 0 = continuous
     infeasible_distance: float = 0.05  # in the [-1, 1]-scaled design space
+    support_check: bool = True  # propose only designs that stand and hold a tripod (by simulation)
+    min_clearance: float = 0.05  # m, least gap under the chassis while standing or holding a tripod
 
 
 @dataclass(frozen=True)
@@ -81,8 +84,10 @@ class SimConfig:
     physics_hz: float = 240.0  # Hz
     solver_iterations: int = 8  # PyBullet constraint-solver iterations per physics step
     episode_steps: int = 200  # control steps
-    terminate_on_flip: bool = True
-    terminate_on_chassis_contact: bool = True
+    # Fixed-length episodes by default, as in the paper: a termination without a cost spares the
+    # turn penalty of the remaining steps, and SAC learns to dive onto the chassis (docs/task.md)
+    terminate_on_flip: bool = False
+    terminate_on_chassis_contact: bool = False
     start_joint_noise: float = 0.05  # rad, uniform +- on every joint at reset
     start_drop_height: float = 0.02  # m, above the standing height
     start_yaw_noise: float = 0.1  # rad, uniform +-
@@ -109,6 +114,7 @@ class Config:
     sim: SimConfig = field(default_factory=SimConfig)
     ingest: IngestConfig = field(default_factory=IngestConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
+    task: WalkForward = field(default_factory=WalkForward)  # reward and falls (coadapt_lab.tasks)
     # fabrication constraint: design parameter -> the only values the lab can build (SI units),
     # e.g. stock tube lengths; proposals are snapped to them
     allowed_values: dict[str, tuple[float, ...]] = field(default_factory=dict)

@@ -21,7 +21,6 @@ from coadapt_lab.learn.learner import Learner
 from coadapt_lab.project import Project
 from coadapt_lab.rollout import run_episode
 from coadapt_lab.store import DesignRow, design_label
-from coadapt_lab.tasks import WalkForward
 
 EpisodeHook = Callable[[int, int, Episode], None]  # (episode id, design id, episode), once stored
 
@@ -45,7 +44,7 @@ def store_episode(
     """One transaction: the episode, the design made active, its as-built vector, an event."""
     store = project.store
     with store.db.atomic():
-        episode_id = store.add_episode(design_id, episode)
+        episode_id = store.add_episode(design_id, episode, project.config.task)
         if store.design(design_id).status == "proposed":
             store.set_design_status(design_id, "active")
         if as_built is not None:
@@ -116,7 +115,7 @@ def import_files(
     progress: Callable[[int, int], None] | None = None,
 ) -> ImportReport:
     """Validate, store and (unless `train` is False) train on each file, all or nothing per file."""
-    layout, task = episode_layout(project), WalkForward()
+    layout, task = episode_layout(project), project.config.task
     report = ImportReport()
     learner: Learner | None = None
     files = episode_files(paths)
@@ -235,7 +234,7 @@ def run_trials(
     learner.catch_up()
     scaled = learner.scaled_design(row.id)
     report = TrialReport()
-    task = WalkForward()
+    task = project.config.task
     for _ in range(n_episodes):
         population = learner.acts_with_population(row.id)
         n_stored = len(store.episode_summaries(row.id))
@@ -326,7 +325,7 @@ def write_template(project: Project, path: Path, n_steps: int = 20) -> None:
             adapter,
             lambda obs: tripod_action(next(clock), adapter.spec.control_hz),
             seed=0,
-            task=WalkForward(),
+            task=project.config.task,
         )
     finally:
         adapter.close()

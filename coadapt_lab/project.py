@@ -14,6 +14,7 @@ from contextlib import contextmanager
 from dataclasses import replace
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 from coadapt_lab import __version__
 from coadapt_lab.config import Config, make_config, read_config, to_toml
@@ -196,11 +197,63 @@ def start_design(project: Project, params: dict[str, float], origin: str, **fiel
     return design_id
 
 
+def best_evaluation_report(store: Store, control_hz: float) -> dict[int, dict[str, Any]]:
+    """design id -> its headline: the best deterministic evaluation (never a training return),
+    with forward distance, heading change and return, and how many evaluations fell."""
+    best = store.best_evaluations()
+    falls: dict[int, list[bool]] = {}
+    for e in store.episode_summaries():
+        if e.purpose == "eval":
+            falls.setdefault(e.design_id, []).append(bool(e.walk and e.walk.fell))
+    report = {}
+    for design_id, e in best.items():
+        walk = e.walk
+        report[design_id] = {
+            "episode_id": e.id,
+            "return": e.episode_return,
+            "forward_m": None if walk is None else walk.forward_m,
+            "heading_change_rad": None if walk is None else walk.heading_change_rad,
+            "duration_s": round(e.n_steps / control_hz, 3),
+            "n_steps": e.n_steps,
+            "fell": bool(walk and walk.fell),
+            "evaluations": len(falls[design_id]),
+            "evaluations_fell": sum(falls[design_id]),
+        }
+    return report
+
+
+def best_design(designs: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The design whose best evaluation is best: one that stayed up beats one that fell."""
+    rated = [d for d in designs if d["best_evaluation"] is not None]
+    return max(
+        rated,
+        key=lambda d: (not d["best_evaluation"]["fell"], d["best_evaluation"]["return"]),
+        default=None,
+    )
+
+
+def headline(evaluation: dict[str, Any] | None) -> str:
+    """One evaluation in words, e.g. `1.24 m in 10 s, heading -0.05 rad, return 14.1`."""
+    if evaluation is None:
+        return "no evaluation yet"
+    if evaluation["forward_m"] is None:
+        text = f"return {evaluation['return']:.2f}"
+    else:
+        text = (
+            f"{evaluation['forward_m']:.2f} m in {evaluation['duration_s']:g} s, heading "
+            f"{evaluation['heading_change_rad']:+.2f} rad, return {evaluation['return']:.2f}"
+        )
+    if evaluation["fell"]:
+        text += f", FELL (all {evaluation['evaluations']} evaluations fell)"
+    return text
+
+
 def status_report(project: Project) -> dict[str, object]:
     """The project at a glance; the stable object behind `coadapt-lab status --json`."""
     store = project.store
     counts = store.counts()
     current = store.current_design()
+    evaluations = best_evaluation_report(store, project.config.sim.control_hz)
     designs = []
     for row in store.designs():
         n_episodes, n_transitions, best = counts.get(row.id, (0, 0, None))
@@ -217,6 +270,7 @@ def status_report(project: Project) -> dict[str, object]:
                 "episodes": n_episodes,
                 "transitions": n_transitions,
                 "best_return": best,
+                "best_evaluation": evaluations.get(row.id),
             }
         )
     return {

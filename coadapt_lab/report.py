@@ -1,7 +1,8 @@
 """`coadapt-lab report`: the plots a lab puts in a group meeting, and report.md linking them.
 
-- best_return_per_design.png: best return of each design in the order tested, marked by origin
-  (the paper's Fig. 4 style);
+- best_evaluation_per_design.png: each design's best deterministic evaluation in the order tested
+  (forward distance and return), marked by origin, hollow where every evaluation fell (the
+  paper's Fig. 4 style; a training episode's return is never the headline);
 - learning_curves.png: training returns per episode of each design (evaluations as markers);
 - design_parameters.png: every design parameter over the designs tested;
 - design_space.png: the first two principal components of the tested designs (scaled), coloured
@@ -23,7 +24,7 @@ import torch  # noqa: E402
 
 from coadapt_lab.errors import LabError  # noqa: E402
 from coadapt_lab.files import atomic_write_bytes  # noqa: E402
-from coadapt_lab.project import Project  # noqa: E402
+from coadapt_lab.project import Project, best_evaluation_report, headline  # noqa: E402
 
 ORIGIN_STYLE = {
     "initial": ("tab:gray", "s"),
@@ -46,8 +47,9 @@ def write_report(project: Project, out_dir: Path) -> list[Path]:
     if not tested:
         raise LabError("nothing to report yet: no design has episodes (run ingest-episodes or run)")
     out_dir.mkdir(parents=True, exist_ok=True)
+    evaluations = best_evaluation_report(store, project.config.sim.control_hz)
     figures = {
-        "best_return_per_design.png": _best_returns(tested, summaries),
+        "best_evaluation_per_design.png": _best_evaluations(tested, evaluations),
         "learning_curves.png": _learning_curves(tested, summaries),
         "design_parameters.png": _parameters(project, tested),
         "design_space.png": _design_space(project, tested),
@@ -55,7 +57,7 @@ def write_report(project: Project, out_dir: Path) -> list[Path]:
     written = []
     for name, figure in figures.items():
         written.append(_save(figure, out_dir / name))
-    written.append(_markdown(project, tested, summaries, out_dir, list(figures)))
+    written.append(_markdown(project, tested, summaries, evaluations, out_dir, list(figures)))
     return written
 
 
@@ -76,20 +78,29 @@ def _legend_by_origin(ax: Any, origins: set[str]) -> None:
     ax.legend(loc="best", fontsize=8)
 
 
-def _best_returns(tested: list[Any], summaries: list[Any]) -> Any:
-    figure, ax = plt.subplots(figsize=(7, 4))
-    best = [max(s.episode_return for s in summaries if s.design_id == d.id) for d in tested]
-    for i, (row, value) in enumerate(zip(tested, best), start=1):
-        color, marker = ORIGIN_STYLE.get(row.origin, ("tab:purple", "x"))
-        ax.scatter(i, value, color=color, marker=marker, s=60, zorder=3)
-        ax.annotate(str(row.id), (i, value), textcoords="offset points", xytext=(4, 4), fontsize=7)
-    ax.plot(range(1, len(best) + 1), np.maximum.accumulate(best), color="tab:red", lw=1, label="best so far")
-    _legend_by_origin(ax, {d.origin for d in tested})
-    ax.set_xticks(range(1, len(best) + 1))
-    ax.set_xlabel("design, in the order tested")
-    ax.set_ylabel("best episode return")
-    ax.set_title("Best return per design")
-    ax.grid(alpha=0.3)
+def _best_evaluations(tested: list[Any], evaluations: dict[int, dict[str, Any]]) -> Any:
+    figure, axes = plt.subplots(1, 2, figsize=(11, 4))
+    rated = [(i, row, evaluations[row.id]) for i, row in enumerate(tested, start=1) if row.id in evaluations]
+    for ax, key, label in (
+        (axes[0], "forward_m", "forward distance of the best evaluation (m)"),
+        (axes[1], "return", "return of the best evaluation"),
+    ):
+        points = [(i, row, e[key], e["fell"]) for i, row, e in rated if e[key] is not None]
+        for i, row, value, fell in points:
+            color, marker = ORIGIN_STYLE.get(row.origin, ("tab:purple", "x"))
+            face = "none" if fell else color
+            ax.scatter(i, value, edgecolors=color, facecolors=face, marker=marker, s=60, zorder=3)
+            ax.annotate(str(row.id), (i, value), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        standing = [(i, value) for i, _, value, fell in points if not fell]
+        if standing:
+            xs, ys = zip(*standing)
+            ax.step(xs, np.maximum.accumulate(ys), where="post", color="tab:red", lw=1, label="best so far")
+        _legend_by_origin(ax, {d.origin for d in tested})
+        ax.set_xticks(range(1, len(tested) + 1))
+        ax.set_xlabel("design, in the order tested (hollow: every evaluation fell)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    figure.suptitle("Best deterministic evaluation per design")
     return figure
 
 
@@ -183,7 +194,12 @@ def _design_space(project: Project, tested: list[Any]) -> Any:
 
 
 def _markdown(
-    project: Project, tested: list[Any], summaries: list[Any], out_dir: Path, images: list[str]
+    project: Project,
+    tested: list[Any],
+    summaries: list[Any],
+    evaluations: dict[int, dict[str, Any]],
+    out_dir: Path,
+    images: list[str],
 ) -> Path:
     space = project.design_space
     lines = [
@@ -194,14 +210,14 @@ def _markdown(
         "",
     ]
     titles = {
-        "best_return_per_design.png": "Best return per design",
+        "best_evaluation_per_design.png": "Best evaluation per design",
         "learning_curves.png": "Learning curves",
         "design_parameters.png": "Design parameters",
         "design_space.png": "Design space",
     }
     for name in images:
         lines += [f"## {titles[name]}", "", f"![{titles[name]}]({name})", ""]
-    header = ["design", "origin", "status", "episodes", "best return", "predicted", *space.names]
+    header = ["design", "origin", "status", "episodes", "best evaluation", "predicted", *space.names]
     lines += ["## Designs", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in tested:
         mine = [s for s in summaries if s.design_id == row.id]
@@ -212,7 +228,7 @@ def _markdown(
             row.origin,
             row.status,
             str(sum(s.purpose == "train" for s in mine)),
-            f"{max(s.episode_return for s in mine):.2f}",
+            headline(evaluations.get(row.id)),
             predicted,
             *[shown for _, shown in design.display()],
         ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import tomllib
+from functools import cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -39,7 +40,9 @@ def known_robots() -> list[str]:
     return sorted(p.parent.name for p in hardware.glob("*/robot.toml"))
 
 
+@cache
 def load_robot_description(robot: str) -> dict[str, Any]:
+    """The parsed robot.toml, read once per process (callers only read it)."""
     path = robot_description_path(robot)
     if not path.is_file():
         raise ConfigError(f"unknown robot {robot!r}: expected one of {', '.join(known_robots()) or 'none'}")

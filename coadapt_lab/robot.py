@@ -27,8 +27,11 @@ from coadapt_lab.resources import load_robot_description
 class Actuator:
     model: str
     mass: float  # kg
-    peak_torque: float  # N*m
-    max_speed: float  # rad/s
+    peak_torque: float  # N*m, stall torque: the start of the torque-speed line
+    effort_limit: float  # N*m, the most torque its position controller commands
+    position_kp: float  # N*m/rad, position-controller gain
+    damping: float  # N*m*s/rad, torque opposing joint speed
+    max_speed: float  # rad/s, no-load speed: the torque-speed line reaches zero here
     radius: float  # m
     length: float  # m
 
@@ -70,6 +73,7 @@ class Joint:
     lower: float  # rad
     upper: float  # rad
     stand: float  # rad, the pose of action 0
+    action_range: float  # rad: actions +-1 command stand +- this, within the limits
     actuator: Actuator
 
 
@@ -137,11 +141,15 @@ class RobotModel:
         self.robot = robot
         description = load_robot_description(robot)
         where = f"hardware/{robot}/robot.toml"
+        self._where = where
         self.actuators = {
             name: Actuator(
                 model=name,
                 mass=float(_req(a, "mass", where)),
                 peak_torque=float(_req(a, "peak_torque", where)),
+                effort_limit=float(_req(a, "effort_limit", where)),
+                position_kp=float(_req(a, "position_kp", where)),
+                damping=float(_req(a, "damping", where)),
                 max_speed=float(_req(a, "max_speed", where)),
                 radius=float(_req(a, "radius", where)),
                 length=float(_req(a, "length", where)),
@@ -155,6 +163,8 @@ class RobotModel:
         self.tube_outer_radius = 0.5 * float(_req(segment, "outer_diameter", where))
         self.tube_inner_radius = 0.5 * float(_req(segment, "inner_diameter", where))
         self.tube_density = float(_req(segment, "density", where))
+        self.fittings_mass = float(_req(segment, "fittings_mass", where))
+        self.bracket_mass = float(_req(description["hip"], "bracket_mass", where))
         self.foot_mass = float(_req(description["foot"], "mass", where))
         self.foot_radius = float(_req(description["foot"], "radius", where))
         joints = {j["name"]: j for j in description["joints"]}
@@ -168,6 +178,12 @@ class RobotModel:
     def tube_mass(self, length: float) -> float:
         area = math.pi * (self.tube_outer_radius**2 - self.tube_inner_radius**2)
         return area * length * self.tube_density
+
+    def _fittings(self, length: float) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        """The two tube-end fittings of a segment, half the fittings' mass at each end."""
+        half = 0.5 * self.fittings_mass
+        point = _sphere_inertia(half, self.tube_outer_radius)
+        return [(half, np.zeros(3), point), (half, np.array([length, 0.0, 0.0]), point)]
 
     def _build(self) -> None:
         sx, sy, sz = self.chassis_size
@@ -216,7 +232,12 @@ class RobotModel:
                     shoulder_act.mass,
                     np.array([offset, 0.0, 0.0]),
                     _cylinder_x_inertia(shoulder_act.mass, shoulder_act.radius, shoulder_act.length),
-                )
+                ),
+                (
+                    self.bracket_mass,
+                    np.array([0.5 * offset, 0.0, 0.0]),
+                    _box_inertia(self.bracket_mass, offset, 2 * shoulder_act.radius, 2 * shoulder_act.radius),
+                ),
             ]
         )
         self.links.append(Link(f"{name}/hip", hip_shapes, hip_inertial))
@@ -227,6 +248,7 @@ class RobotModel:
         upper_inertial = combine(
             [
                 (m_tube, np.array([l1 / 2, 0.0, 0.0]), _cylinder_x_inertia(m_tube, r_out, l1, r_in)),
+                *self._fittings(l1),
                 (
                     elbow_act.mass,
                     np.array([l1, 0.0, 0.0]),
@@ -246,6 +268,7 @@ class RobotModel:
         lower_inertial = combine(
             [
                 (m_tube, np.array([l2 / 2, 0.0, 0.0]), _cylinder_x_inertia(m_tube, r_out, l2, r_in)),
+                *self._fittings(l2),
                 (self.foot_mass, np.array([l2, 0.0, 0.0]), _sphere_inertia(self.foot_mass, self.foot_radius)),
             ]
         )
@@ -269,6 +292,7 @@ class RobotModel:
                 -half + xi,
                 half + xi,
                 float(base["stand"]),
+                float(_req(base, "action_range", self._where)),
                 base_act,
             ),
             Joint(
@@ -281,6 +305,7 @@ class RobotModel:
                 float(shoulder["lower"]),
                 float(shoulder["upper"]),
                 float(shoulder["stand"]),
+                float(_req(shoulder, "action_range", self._where)),
                 shoulder_act,
             ),
             Joint(
@@ -293,6 +318,7 @@ class RobotModel:
                 float(elbow["lower"]),
                 float(elbow["upper"]),
                 float(elbow["stand"]),
+                float(_req(elbow, "action_range", self._where)),
                 elbow_act,
             ),
         ]
@@ -334,8 +360,8 @@ class RobotModel:
         return np.clip([j.stand for j in self.joints], self.lower_limits, self.upper_limits)
 
     @property
-    def max_torques(self) -> np.ndarray:
-        return np.array([j.actuator.peak_torque for j in self.joints])
+    def effort_limits(self) -> np.ndarray:
+        return np.array([j.actuator.effort_limit for j in self.joints])
 
     @property
     def max_speeds(self) -> np.ndarray:
@@ -344,19 +370,28 @@ class RobotModel:
     def link(self, name: str) -> Link:
         return next(link for link in self.links if link.name == name)
 
+    @property
+    def action_low(self) -> np.ndarray:
+        """(n,) joint targets of action -1: stand - action_range, within the limits."""
+        return np.maximum(self.stand_pose - [j.action_range for j in self.joints], self.lower_limits)
+
+    @property
+    def action_high(self) -> np.ndarray:
+        """(n,) joint targets of action +1."""
+        return np.minimum(self.stand_pose + [j.action_range for j in self.joints], self.upper_limits)
+
     def action_to_positions(self, action: np.ndarray) -> np.ndarray:
-        """Map actions in [-1, 1] to joint targets: 0 is the stand pose, +-1 each limit."""
+        """Map actions in [-1, 1] to joint targets: 0 is the stand pose, +-1 the ends of each
+        joint's working range (piecewise linear, as the range may be cut short by a limit)."""
         a = np.clip(action, -1.0, 1.0)
         stand = self.stand_pose
-        return np.where(
-            a >= 0, stand + a * (self.upper_limits - stand), stand + a * (stand - self.lower_limits)
-        )
+        return np.where(a >= 0, stand + a * (self.action_high - stand), stand + a * (stand - self.action_low))
 
     def positions_to_action(self, positions: np.ndarray) -> np.ndarray:
-        """Inverse of `action_to_positions` within the limits."""
+        """Inverse of `action_to_positions` within the working range."""
         stand = self.stand_pose
-        up = (positions - stand) / np.maximum(self.upper_limits - stand, 1e-9)
-        down = (positions - stand) / np.maximum(stand - self.lower_limits, 1e-9)
+        up = (positions - stand) / np.maximum(self.action_high - stand, 1e-9)
+        down = (positions - stand) / np.maximum(stand - self.action_low, 1e-9)
         return np.clip(np.where(positions >= stand, up, down), -1.0, 1.0)
 
     def forward_kinematics(

@@ -19,6 +19,7 @@ from sqlite_utils import Migrations
 
 from coadapt_lab.episodes import ARRAY_NAMES, Episode
 from coadapt_lab.errors import NotFound
+from coadapt_lab.tasks import WalkForward, WalkSummary
 
 ORIGINS = ("initial", "exploit", "explore", "manual", "baseline")
 STATUSES = ("proposed", "active", "retired", "abandoned", "infeasible")
@@ -88,6 +89,30 @@ def m001_initial_schema(db: sqlite_utils.Database) -> None:
     )
 
 
+WALK_COLUMNS = {name: float for name in WalkSummary._fields} | {"fell": int}
+
+
+def _walk_row(base_poses: np.ndarray | None, task: WalkForward = WalkForward()) -> dict[str, Any]:
+    """The walk figures of an episode as columns (NULL without base poses)."""
+    if base_poses is None or len(base_poses) < 2:
+        return dict.fromkeys(WALK_COLUMNS)
+    walk = task.summary(base_poses)
+    return {**walk._asdict(), "fell": int(walk.fell)}
+
+
+@migrations()
+def m002_walk_summary(db: sqlite_utils.Database) -> None:
+    """What each trial did (forward distance, heading change, chassis heights, a fall), from its
+    base poses, so the headline figures need no array reads."""
+    table = db["episodes"]
+    for name, kind in WALK_COLUMNS.items():
+        table.add_column(name, kind)
+    rows = db.execute("select id, arrays, base_poses from episodes where base_poses is not null").fetchall()
+    for episode_id, layout, blob in rows:
+        poses = _decode(blob, json.loads(layout)["base_poses"])
+        table.update(episode_id, _walk_row(poses))
+
+
 SCHEMA_VERSION = len(migrations._migrations)
 
 
@@ -136,6 +161,7 @@ class EpisodeSummary:
     episode_return: float
     terminated: bool
     truncated: bool
+    walk: WalkSummary | None  # None for an episode without base poses
 
 
 def _design_row(row: dict[str, Any]) -> DesignRow:
@@ -235,7 +261,8 @@ class Store:
     def has_episode_hash(self, sha256: str) -> bool:
         return bool(list(self.db.query("select 1 from episodes where sha256 = ?", [sha256])))
 
-    def add_episode(self, design_id: int, episode: Episode) -> int:
+    def add_episode(self, design_id: int, episode: Episode, task: WalkForward = WalkForward()) -> int:
+        """Store an episode with its walk figures (falls judged by `task`); returns its id."""
         arrays = episode.arrays()
         layout = {k: {"dtype": str(a.dtype), "shape": list(a.shape)} for k, a in arrays.items()}
         row: dict[str, Any] = {
@@ -250,6 +277,7 @@ class Store:
             "sha256": episode.sha256(),
             "arrays": json.dumps(layout),
             "metadata": json.dumps(episode.metadata),
+            **_walk_row(episode.base_poses, task),
         }
         for name in ARRAY_NAMES:
             row[name] = arrays[name].tobytes() if name in arrays else None
@@ -260,9 +288,10 @@ class Store:
 
     def episode_summaries(self, design_id: int | None = None) -> list[EpisodeSummary]:
         where, args = ("where design_id = ?", [design_id]) if design_id is not None else ("", [])
+        walk = ", ".join(WALK_COLUMNS)
         sql = (
             "select id, design_id, source, purpose, created_at, n_steps, [return], terminated, "
-            f"truncated from episodes {where} order by id"
+            f"truncated, {walk} from episodes {where} order by id"
         )
         return [
             EpisodeSummary(
@@ -275,9 +304,25 @@ class Store:
                 episode_return=r["return"],
                 terminated=bool(r["terminated"]),
                 truncated=bool(r["truncated"]),
+                walk=None
+                if r["fell"] is None
+                else WalkSummary(**{k: r[k] for k in WalkSummary._fields[:-1]}, fell=bool(r["fell"])),
             )
             for r in self.db.query(sql, args)
         ]
+
+    def best_evaluations(self) -> dict[int, EpisodeSummary]:
+        """design id -> its best deterministic evaluation: the highest return among those that
+        did not fall, else (every one fell) the highest return."""
+        best: dict[int, EpisodeSummary] = {}
+        for e in self.episode_summaries():
+            if e.purpose != "eval":
+                continue
+            held = best.get(e.design_id)
+            rank = (not (e.walk and e.walk.fell), e.episode_return)
+            if held is None or rank > (not (held.walk and held.walk.fell), held.episode_return):
+                best[e.design_id] = e
+        return best
 
     def episode(self, episode_id: int) -> Episode:
         return self.episode_with_design(episode_id)[1]

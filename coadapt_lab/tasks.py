@@ -3,11 +3,21 @@
 The Daisy task (paper appendix): walk forward without turning,
 r = max(Δy, 0) / 0.066 - 0.25 * angle(q0, q), with Δy the step's displacement along the direction
 the robot faced at the start and angle the rotation between the start and current orientations.
+
+Episodes have a fixed length (the paper states no termination for Daisy): ending an episode early
+would spare the turn penalty of every remaining step and so pay better than walking. A fall is
+not an end but a fact of the episode (`WalkSummary.fell`), reported beside the return.
+
+Two deviations from the paper's reward, each a switch in coadapt.toml's [task] (docs/task.md):
+progress is signed (the paper's max(Δy, 0) pays for rocking back and forth on the spot: measured
+here, SAC found returns of 12 with no net progress), and a step earns progress only while the
+chassis is off the ground (a body sliding on its belly is not walking).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,12 +37,31 @@ def heading(quaternion: np.ndarray) -> np.ndarray:
     return flat / max(np.linalg.norm(flat), 1e-9)
 
 
+class WalkSummary(NamedTuple):
+    """What a trial did, from its base poses: the figures a lab judges a gait by."""
+
+    forward_m: float  # displacement along the start heading, start to end
+    heading_change_rad: float  # signed change of heading (yaw in the ground plane), start to end
+    mean_height_m: float  # chassis centre above the ground
+    min_height_m: float
+    fell: bool  # the chassis came down to `fall_height` or the body flipped at some step
+
+
+def heading_angle(quaternion: np.ndarray) -> float:
+    """Heading (rad) of the body's +x axis in the ground plane, from +x of the world."""
+    direction = heading(quaternion)
+    return float(np.arctan2(direction[1], direction[0]))
+
+
 @dataclass(frozen=True)
 class WalkForward:
-    """Daisy's task. Poses are (x, y, z, qx, qy, qz, qw)."""
+    """Daisy's task, also the [task] section of coadapt.toml. Poses are (x, y, z, qx, qy, qz, qw)."""
 
-    step_scale: float = 0.066  # m per control step that earns reward 1
-    turn_penalty: float = 0.25  # per rad of rotation from the start orientation
+    step_scale: float = 0.066  # m per control step that earns reward 1 (paper)
+    turn_penalty: float = 0.25  # per rad of rotation from the start orientation (paper)
+    clip_backward_progress: bool = False  # true: the paper's max(Δy, 0)
+    progress_only_upright: bool = True  # false: the paper's progress on every step
+    fall_height: float = 0.08  # m: a chassis centre this low has the chassis (0.08 m tall) down
     flip_up_z: float = 0.3  # the body counts as flipped when its up axis' z falls below this
 
     def rewards(self, base_poses: np.ndarray) -> np.ndarray:
@@ -40,8 +69,28 @@ class WalkForward:
         poses = np.asarray(base_poses, dtype=np.float64)
         direction = heading(poses[0, 3:7])
         progress = np.diff(poses[:, :3], axis=0) @ direction
+        if self.clip_backward_progress:
+            progress = np.maximum(progress, 0.0)
+        if self.progress_only_upright:
+            progress = np.where(poses[1:, 2] >= self.fall_height, progress, np.minimum(progress, 0.0))
         turn = quaternion_angle(poses[0, 3:7], poses[1:, 3:7])
-        return (np.maximum(progress, 0.0) / self.step_scale - self.turn_penalty * turn).astype(np.float32)
+        return (progress / self.step_scale - self.turn_penalty * turn).astype(np.float32)
 
     def flipped(self, base_pose: np.ndarray) -> bool:
         return bool(quat_to_matrix(base_pose[3:7])[2, 2] < self.flip_up_z)
+
+    def summary(self, base_poses: np.ndarray) -> WalkSummary:
+        """The walk figures of one trial from its (T+1, 7) base poses."""
+        poses = np.asarray(base_poses, dtype=np.float64)
+        forward = float((poses[-1, :3] - poses[0, :3]) @ heading(poses[0, 3:7]))
+        turn = heading_angle(poses[-1, 3:7]) - heading_angle(poses[0, 3:7])
+        turn = (turn + np.pi) % (2 * np.pi) - np.pi
+        heights = poses[:, 2]
+        flipped = any(self.flipped(pose) for pose in poses)
+        return WalkSummary(
+            forward_m=forward,
+            heading_change_rad=float(turn),
+            mean_height_m=float(heights.mean()),
+            min_height_m=float(heights.min()),
+            fell=bool(flipped or heights.min() < self.fall_height),
+        )

@@ -62,7 +62,7 @@ def urdf_text(model: RobotModel) -> str:
             f"{_origin(joint.origin_xyz, (0.0, 0.0, joint.origin_yaw))}"
             f'<axis xyz="{" ".join(f"{v:.9g}" for v in joint.axis)}"/>'
             f'<limit lower="{joint.lower:.9g}" upper="{joint.upper:.9g}" '
-            f'effort="{joint.actuator.peak_torque:.9g}" velocity="{joint.actuator.max_speed:.9g}"/>'
+            f'effort="{joint.actuator.effort_limit:.9g}" velocity="{joint.actuator.max_speed:.9g}"/>'
             "</joint>"
         )
     lines.append("</robot>")

@@ -61,7 +61,7 @@ def test_a_scripted_tripod_gait_walks_forward_for_ten_seconds(sim, name):
     assert len(poses) == 201, "terminated while walking"
     assert sim.task.rewards(poses).sum() > 0
     assert (poses[-1, :3] - poses[0, :3]) @ heading(poses[0, 3:7]) > 0.3
-    assert np.all(np.abs(torques) <= sim.model.max_torques * (1 + 1e-6))
+    assert np.all(np.abs(torques) <= sim.model.effort_limits * (1 + 1e-6))
 
 
 @pytest.mark.parametrize("corner", ["low", "high", "mixed"])

@@ -88,7 +88,7 @@ def test_run_completes_the_budget_and_a_kill_and_rerun_end_the_same(tiny, tmp_pa
     from matplotlib.image import imread
 
     for name in (
-        "best_return_per_design.png",
+        "best_evaluation_per_design.png",
         "learning_curves.png",
         "design_parameters.png",
         "design_space.png",

@@ -16,6 +16,7 @@ from coadapt_lab.propose.constraints import Constraints
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
 from coadapt_lab.propose.pso import PSOSettings
 from coadapt_lab.propose.schedule import initial_designs
+from coadapt_lab.support import check_support
 
 # The synthetic task: a per-step reward that is known, 1 - mean squared distance of the front
 # pair's parameters (scaled) to TARGET, less a small action cost. The lab varies only the
@@ -112,7 +113,7 @@ def trained(trained_template, tmp_path):
         yield project
 
 
-def test_the_first_five_designs_are_the_original_and_four_seeded_random_ones(project, tmp_path):
+def test_the_first_five_designs_are_the_original_and_four_seeded_random_ones_that_stand(project, tmp_path):
     project = configure(project, schedule__n_initial_designs=5, schedule__episodes_initial_design=6)
     proposed, rng = [], np.random.default_rng(0)
     for _ in range(5):
@@ -122,7 +123,11 @@ def test_the_first_five_designs_are_the_original_and_four_seeded_random_ones(pro
         )
         proposed.append(project.design_space.from_mapping(proposal.row.params).vector)
     assert np.allclose(proposed[0], project.design_space.original().vector)
-    assert np.allclose(proposed, initial_designs(project.design_space, project.seed, 5))
+    seeded = initial_designs(project.design_space, project.seed, 5)
+    for vector, drawn in zip(proposed[1:], seeded[1:]):
+        assert check_support(project.design_space.validate(vector), "daisy", 0.05).stands
+        stands = check_support(project.design_space.validate(drawn), "daisy", 0.05).stands
+        assert np.allclose(vector, drawn) == stands, "a seeded design is kept exactly when it stands"
     assert len({tuple(v) for v in proposed}) == 5
     assert all(d.origin == "initial" for d in project.store.designs())
 

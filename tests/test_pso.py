@@ -1,7 +1,9 @@
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from coadapt_lab.propose.cmaes import cmaes_maximise
 from coadapt_lab.propose.pso import PSOSettings, pso_maximise
 
 LOW, HIGH = np.full(9, -5.12), np.full(9, 5.12)
@@ -51,3 +53,22 @@ def test_pso_is_deterministic_for_a_seed():
     a = pso_maximise(shifted_rastrigin, LOW, HIGH, PSOSettings(50, 20), np.random.default_rng(3))
     b = pso_maximise(shifted_rastrigin, LOW, HIGH, PSOSettings(50, 20), np.random.default_rng(3))
     assert np.array_equal(a.best, b.best) and a.history == b.history
+
+
+# CMA-ES converges less tightly against the edge of the feasible region than the swarm
+@pytest.mark.parametrize("maximise, tolerance", [(pso_maximise, 0.3), (cmaes_maximise, 0.8)])
+def test_with_a_feasibility_check_the_best_is_the_best_feasible_design_and_only_leaders_are_checked(
+    maximise, tolerance
+):
+    # the sphere's optimum (SHIFT, whose last coordinate is 2.5) lies outside x8 <= 1
+    checked = []
+
+    def feasible(x):
+        checked.append(x.copy())
+        return bool(x[8] <= 1.0)
+
+    result = maximise(shifted_sphere, LOW, HIGH, PSOSettings(100, 150), np.random.default_rng(1), None, feasible)
+    assert result.best[8] <= 1.0
+    expected = np.where(np.arange(9) == 8, 1.0, SHIFT)  # SHIFT projected onto the feasible side
+    assert np.max(np.abs(result.best - expected)) < tolerance
+    assert len(checked) < 100 * 150 / 3  # the check ran for would-be leaders, not every particle

@@ -32,7 +32,7 @@ def test_migrations_create_the_schema_and_record_the_version(tmp_path):
 def test_reopening_does_not_reapply_migrations(tmp_path):
     Store(tmp_path / "db.sqlite").close()
     store = Store(tmp_path / "db.sqlite")
-    assert [m.name for m in migrations.applied(store.db)] == ["m001_initial_schema"]
+    assert [m.name for m in migrations.applied(store.db)] == ["m001_initial_schema", "m002_walk_summary"]
 
 
 def test_migrating_an_empty_database_that_predates_the_tool(tmp_path):

@@ -1,8 +1,10 @@
 """The simulated HEBI Daisy hexapod: PyBullet in DIRECT mode, one private physics client each.
 
-Physics at 240 Hz, position control at 20 Hz (both configurable). Actions in [-1, 1] map to joint
-targets through the robot model (0 = stand pose); each actuator's peak torque and top speed are
-enforced by the motors, never raised to make a design work.
+Physics at 240 Hz, position commands at 20 Hz (both configurable). Actions in [-1, 1] map to joint
+targets through the robot model (0 = stand pose). Every physics step applies the torque of each
+joint's position controller (`coadapt_lab.actuators`: HEBI's gains, output limits and the motors'
+torque-speed line), with the target rate-limited to the joint's top speed; limits are never raised
+to make a design work.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from coadapt_lab.actuators import PositionActuators
 from coadapt_lab.adapters.base import AdapterSpec
 from coadapt_lab.config import SimConfig
 from coadapt_lab.designs import Design, DesignSpace
@@ -45,8 +48,6 @@ with silenced(1), silenced(2):  # the import prints a build-time banner
 
 GRAVITY = 9.81  # m/s^2
 FOOT_FRICTION = 1.0  # rubber on floor
-POSITION_GAIN = 0.3  # PyBullet motor position gain (dimensionless ERP-like factor)
-VELOCITY_GAIN = 1.0
 
 
 class DaisySimAdapter:
@@ -77,6 +78,7 @@ class DaisySimAdapter:
         """Build the design's body (validated again here: a bad design never reaches physics)."""
         design = self.design_space.validate(design.values)
         self.model = RobotModel(design, self.robot)
+        self.actuators = PositionActuators.of(self.model)
         if self._client is None:
             with silenced():  # PyBullet's C code prints to stdout, which is for data
                 self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
@@ -105,6 +107,8 @@ class DaisySimAdapter:
                 jointUpperLimit=joint.upper,
             )
         self._joint_ids = list(range(n))
+        # PyBullet's own joint motors off: the actuator model applies every torque itself
+        p.setJointMotorControlArray(self._body, self._joint_ids, pybullet.VELOCITY_CONTROL, forces=[0.0] * n)
         self._ready = False
 
     def close(self) -> None:
@@ -134,7 +138,7 @@ class DaisySimAdapter:
         for j, q in zip(self._joint_ids, start):
             p.resetJointState(self._body, j, float(q), 0.0)
         self._targets = start.copy()
-        self._apply_targets()
+        self._torques = np.zeros(model.n_joints)
         self._ready = True
         return self._observe()
 
@@ -147,29 +151,22 @@ class DaisySimAdapter:
         if not np.all(np.isfinite(action)):
             raise AdapterError("daisy-sim: action contains NaN or inf")
         n_clipped = int(np.count_nonzero(np.abs(action) > 1.0))
-        self._targets = self.model.action_to_positions(action)
-        self._apply_targets()
+        commanded = self.model.action_to_positions(action)
+        dt = 1.0 / self.config.physics_hz
         p = self._client
         for _ in range(self.n_substeps):
+            self._targets = self.actuators.ramp(self._targets, commanded, dt)
+            states = p.getJointStates(self._body, self._joint_ids)
+            positions = np.fromiter((s[0] for s in states), float, len(states))
+            velocities = np.fromiter((s[1] for s in states), float, len(states))
+            self._torques = self.actuators.torques(self._targets, positions, velocities)
+            p.setJointMotorControlArray(
+                self._body, self._joint_ids, pybullet.TORQUE_CONTROL, forces=self._torques.tolist()
+            )
             p.stepSimulation()
         observation, info = self._observe()
         info["n_clipped"] = n_clipped
         return observation, info
-
-    def _apply_targets(self) -> None:
-        assert self.model is not None
-        p = self._client
-        for j, joint in enumerate(self.model.joints):
-            p.setJointMotorControl2(
-                self._body,
-                j,
-                pybullet.POSITION_CONTROL,
-                targetPosition=float(self._targets[j]),
-                force=joint.actuator.peak_torque,
-                maxVelocity=joint.actuator.max_speed,
-                positionGain=POSITION_GAIN,
-                velocityGain=VELOCITY_GAIN,
-            )
 
     def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
         """The 43 observations and the info dict (base pose, termination, joint torques)."""
@@ -177,7 +174,6 @@ class DaisySimAdapter:
         states = p.getJointStates(self._body, self._joint_ids)
         positions = np.array([s[0] for s in states])
         velocities = np.array([s[1] for s in states])
-        torques = np.array([s[3] for s in states])
         position, orientation = p.getBasePositionAndOrientation(self._body)
         linear, _ = p.getBaseVelocity(self._body)
         rotation = np.array(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
@@ -197,7 +193,7 @@ class DaisySimAdapter:
             "terminated": bool(terminated),
             "flipped": flipped,
             "chassis_contact": chassis_contact,
-            "joint_torques": torques,
+            "joint_torques": self._torques.copy(),
             "n_clipped": 0,
         }
         return observation, info

@@ -8,7 +8,13 @@ from collections.abc import Callable
 import cma
 import numpy as np
 
-from coadapt_lab.propose.pso import BatchObjective, PSOSettings, SearchResult
+from coadapt_lab.propose.pso import (
+    BatchObjective,
+    Feasible,
+    PSOSettings,
+    SearchResult,
+    discard_infeasible_leaders,
+)
 
 
 def cmaes_maximise(
@@ -18,8 +24,10 @@ def cmaes_maximise(
     settings: PSOSettings,
     rng: np.random.Generator,
     progress: Callable[[int, int], None] | None = None,
+    feasible: Feasible | None = None,
 ) -> SearchResult:
-    """The PSO's budget: population = n_particles, generations = n_iterations."""
+    """The PSO's budget: population = n_particles, generations = n_iterations. With `feasible`,
+    the best is only ever a design that passes it."""
     low, high = np.asarray(low, float), np.asarray(high, float)
     d = len(low)
     options = {
@@ -35,8 +43,14 @@ def cmaes_maximise(
     for iteration in range(settings.n_iterations):
         unit = np.clip(np.asarray(strategy.ask()), 0.0, 1.0)
         x = low + unit * (high - low)
-        values = objective(x)
-        strategy.tell(list(unit), list(-values))  # cma minimises
+        raw = objective(x)
+        # every would-be leader is checked: a candidate set aside unchecked would mislead the update
+        values = discard_infeasible_leaders(x, raw, best_value, feasible, max_failures=None)
+        # a failed leader ranks just below the incumbent: the edge of the feasible region still
+        # draws the search, which a last place would push away from an optimum on that edge
+        floor = best_value if np.isfinite(best_value) else raw.min()
+        ranked = np.where(np.isfinite(values), values, floor - 1e-9)
+        strategy.tell(list(unit), list(-ranked))  # cma minimises
         i = int(np.argmax(values))
         if values[i] > best_value:
             best, best_value = x[i].copy(), float(values[i])
@@ -46,5 +60,6 @@ def cmaes_maximise(
             progress(iteration + 1, settings.n_iterations)
         if strategy.stop() and "maxiter" not in strategy.stop():
             break
-    assert best is not None
+    if best is None:  # no feasible design was met
+        return SearchResult(x[0].copy(), -np.inf, history, last_x, last_values)
     return SearchResult(best, best_value, history, last_x, last_values)

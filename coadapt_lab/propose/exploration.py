@@ -3,22 +3,34 @@ maximises the mean distance to the m nearest designs chosen so far (in the scale
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
+from coadapt_lab.errors import ProposalRefused
 from coadapt_lab.propose.constraints import Constraints
 
 MAX_DRAWS = 10_000
 
 
-def random_design(constraints: Constraints, rng: np.random.Generator) -> np.ndarray:
-    """(d,) a uniform random design, snapped, clear of every infeasible design."""
+def random_design(
+    constraints: Constraints,
+    rng: np.random.Generator,
+    stands: Callable[[np.ndarray], bool] = lambda free_values: True,
+) -> np.ndarray:
+    """(d,) a uniform random design, snapped, clear of every infeasible design, and one that
+    `stands` (given the free parameters: it can carry itself)."""
     low, high = constraints.bounds()
+    free = constraints.free
     for _ in range(MAX_DRAWS // 100):
         candidates = constraints.snap(constraints.expand(rng.uniform(low, high, (100, len(low)))))
-        clear = constraints.intrusion(candidates) == 0
-        if clear.any():
-            return candidates[int(np.argmax(clear))]
-    raise RuntimeError("no random design clear of the infeasible designs; lower proposal.infeasible_distance")
+        for i in np.flatnonzero(constraints.intrusion(candidates) == 0):
+            if stands(candidates[i, free]):
+                return candidates[i]
+    raise ProposalRefused(
+        f"no random design in {MAX_DRAWS} draws is clear of the infeasible designs and stands; "
+        "lower proposal.infeasible_distance or loosen the constraints"
+    )
 
 
 class NoveltyObjective:

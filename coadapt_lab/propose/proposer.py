@@ -28,9 +28,11 @@ from coadapt_lab.propose.pso import BatchObjective, PSOSettings, SearchResult, p
 from coadapt_lab.propose.schedule import Slot, episode_budget, initial_designs, next_slot
 from coadapt_lab.propose.sim_objective import SimObjective
 from coadapt_lab.store import DesignRow
+from coadapt_lab.support import SupportOracle
 
 Progress = Callable[[int, int], None]
 DISTINCT = 0.1  # scaled distance below which two candidates count as the same alternative
+MAX_REDRAWS = 200  # random designs drawn at most to find one that stands
 
 
 @dataclass(frozen=True)
@@ -138,6 +140,22 @@ class DesignSearch:
         self._learner: Learner | None = None
         self._start_states: np.ndarray | None = None
         self._exact: QObjective | None = None
+        self._support: SupportOracle | None = None
+
+    @property
+    def support(self) -> SupportOracle | None:
+        """Whether a design stands and holds a tripod (`coadapt_lab.support`), checked once each;
+        None when proposal.support_check is off."""
+        if not self.config.support_check:
+            return None
+        if self._support is None:
+            robot = self.project.config.project.robot
+            self._support = SupportOracle(self.space, robot, self.config.min_clearance)
+        return self._support
+
+    def _stands(self, free_values: np.ndarray) -> bool:
+        support = self.support
+        return support is None or support.stands(self.constraints.expand(free_values[None])[0])
 
     @property
     def learner(self) -> Learner:
@@ -150,10 +168,8 @@ class DesignSearch:
     def choose(self, slot: Slot, designs: list[DesignRow]) -> tuple[np.ndarray, str, dict[str, Any]]:
         details: dict[str, Any] = {"slot": slot.index, "seed": self.project.seed}
         if slot.origin == "initial":
-            n = self.project.config.schedule.n_initial_designs
-            vector = initial_designs(self.space, self.project.seed, n)[slot.index]
-            vector = self.constraints.snap(self._with_fixed(vector[None]))[0]
-            details.update(strategy="initial")
+            vector = self._initial_design(slot.index)
+            details.update(strategy="initial", support=self._support_report(vector))
             return vector, "initial", details  # no critic is consulted for the initial designs
         elif slot.origin == "exploit" and self.options.strategy == "q":
             vector = self._exploit_by_critic(details)
@@ -167,7 +183,32 @@ class DesignSearch:
         if "predicted_objective" not in details:
             details["predicted_objective"] = self._critic_value(vector)
         details["current_design_objective"] = self._current_design_value(designs)
+        details["support"] = self._support_report(vector)
         return vector, origin, details
+
+    def _initial_design(self, index: int) -> np.ndarray:
+        """The seed's initial design of this slot; a random one that cannot stand is drawn
+        again (from the seed and the slot alone, so every project with the seed agrees)."""
+        n = self.project.config.schedule.n_initial_designs
+        vector = self.constraints.snap(
+            self._with_fixed(initial_designs(self.space, self.project.seed, n)[index, None])
+        )[0]
+        redraw = np.random.default_rng([self.project.seed, 0x1417, index])
+        for _ in range(MAX_REDRAWS):
+            if index == 0 or self._stands(vector[self.constraints.free]):
+                return vector
+            vector = self.constraints.snap(self._with_fixed(self.space.sample(redraw, 1)))[0]
+        raise ProposalRefused(f"no random initial design that stands in {MAX_REDRAWS} draws")
+
+    def _support_report(self, vector: np.ndarray) -> dict[str, Any] | None:
+        """The proposal's support check for the JSON; a design that fails it is never returned."""
+        support = self.support
+        if support is None:
+            return None
+        check = support(vector)
+        if not check.stands and not np.array_equal(vector, self.space.original().vector):
+            raise ProposalRefused(f"the proposed design cannot carry itself ({check.reason})")
+        return check.as_dict()
 
     def _with_fixed(self, designs: np.ndarray) -> np.ndarray:
         return self.constraints.expand(designs[:, self.constraints.free])
@@ -216,31 +257,22 @@ class DesignSearch:
         return self._finish(result, self._penalised(self.exact), details)
 
     def _exploit_by_simulation(self, details: dict[str, Any]) -> np.ndarray:
-        from coadapt_lab.adapters.registry import open_adapter
-
-        adapter = open_adapter(
-            self.options.adapter, self.project.config.project.robot, self.project.config.sim
+        adapter = self._simulation()
+        objective = SimObjective(
+            adapter, self.learner.agent, self.space, self.project.config.task, seed=self.project.seed
         )
-        try:
-            if not adapter.spec.can_mount:
-                raise ProposalRefused(
-                    f"--strategy sim needs an adapter that mounts designs itself; {self.options.adapter} cannot"
-                )
-            objective = SimObjective(adapter, self.learner.agent, self.space, seed=self.project.seed)
-            settings = PSOSettings(
-                self.config.sim_particles,
-                self.config.sim_iterations,
-                self.config.pso_c1,
-                self.config.pso_c2,
-                self.config.pso_w,
-            )
-            result = self._optimise(self._penalised(objective), settings, self.options.optimizer)
-            details.update(strategy="sim", optimizer=self.options.optimizer, adapter=self.options.adapter)
-            return self._finish(
-                result, self._penalised(objective), details, n_rescored=2 * self.options.top_k + 2
-            )
-        finally:
-            adapter.close()
+        settings = PSOSettings(
+            self.config.sim_particles,
+            self.config.sim_iterations,
+            self.config.pso_c1,
+            self.config.pso_c2,
+            self.config.pso_w,
+        )
+        result = self._optimise(self._penalised(objective), settings, self.options.optimizer)
+        details.update(strategy="sim", optimizer=self.options.optimizer, adapter=self.options.adapter)
+        return self._finish(
+            result, self._penalised(objective), details, n_rescored=2 * self.options.top_k + 2
+        )
 
     def _pso_settings(self) -> PSOSettings:
         c = self.config
@@ -258,7 +290,8 @@ class DesignSearch:
     def _optimise(self, objective: BatchObjective, settings: PSOSettings, optimizer: str) -> SearchResult:
         low, high = self.constraints.bounds()
         run = cmaes_maximise if optimizer == "cmaes" else pso_maximise
-        return run(objective, low, high, settings, self.rng, self.progress)
+        feasible = self._stands if self.support is not None else None
+        return run(objective, low, high, settings, self.rng, self.progress, feasible)
 
     def _finish(
         self,
@@ -282,10 +315,16 @@ class DesignSearch:
         chosen: list[int] = []
         scaled = self.space.to_unit(ranked)
         for i in range(len(ranked)):
-            if all(np.linalg.norm(scaled[i] - scaled[j]) > DISTINCT for j in chosen):
+            distinct = all(np.linalg.norm(scaled[i] - scaled[j]) > DISTINCT for j in chosen)
+            if distinct and self._stands(ranked[i, free]):  # snapping can undo a search's check
                 chosen.append(i)
             if len(chosen) > self.options.top_k:
                 break
+        if not chosen:
+            raise ProposalRefused(
+                "the search found no design that can stand and hold a tripod within the "
+                "constraints; loosen --fix or allowed_values, or set proposal.support_check = false"
+            )
         best = ranked[chosen[0]]
         details.update(
             predicted_objective=float(ranked_values[chosen[0]]),
@@ -298,6 +337,7 @@ class DesignSearch:
                 {
                     "params": dict(zip(self.space.names, map(float, ranked[i]))),
                     "predicted_objective": float(ranked_values[i]),
+                    "support": self._support_report(ranked[i]),
                 }
                 for i in chosen[1:]
             ],
@@ -308,15 +348,15 @@ class DesignSearch:
     def _explore(self, designs: list[DesignRow], details: dict[str, Any]) -> np.ndarray:
         if self.options.strategy == "random":
             details.update(strategy="random")
-            return random_design(self.constraints, self.rng)
+            return random_design(self.constraints, self.rng, self._stands)
         details.update(strategy=f"explore-{self.options.exploration}")
         if self.options.exploration == "random":
-            return random_design(self.constraints, self.rng)
+            return random_design(self.constraints, self.rng, self._stands)
         chosen = np.array(
             [self.space.from_mapping(d.params).vector for d in designs if d.status != "abandoned"]
         ).reshape(-1, self.space.dim)
         if not len(chosen):
-            return random_design(self.constraints, self.rng)
+            return random_design(self.constraints, self.rng, self._stands)
         novelty = NoveltyObjective(self.constraints, chosen, self.config.novelty_neighbours)
         result = self._optimise(novelty, self._pso_settings(), "pso")
         best = self._finish(result, novelty, {}, n_rescored=self.options.top_k + 1)

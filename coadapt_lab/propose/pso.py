@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 BatchObjective = Callable[[np.ndarray], np.ndarray]  # (n, d) -> (n,)
+Feasible = Callable[[np.ndarray], bool]  # (d,) -> the design passes a costly check (it stands)
+MAX_CHECKS_PER_ROUND = 5  # failed leader checks per iteration before the rest wait a round
 
 
 @dataclass(frozen=True)
@@ -33,6 +35,32 @@ class SearchResult:
     final_values: np.ndarray | None = None  # (n,)
 
 
+def discard_infeasible_leaders(
+    x: np.ndarray,
+    values: np.ndarray,
+    floor: float,
+    feasible: Feasible | None,
+    max_failures: int | None = MAX_CHECKS_PER_ROUND,
+) -> np.ndarray:
+    """`values` with every candidate that would lead the search (beat `floor`) but fails
+    `feasible` set to -inf. Candidates are checked best first and the first feasible one ends the
+    walk, so the check runs only for would-be leaders: the search's best is always feasible.
+    After `max_failures` failures the remaining would-be leaders are set aside unchecked for this
+    round, which bounds the cost where a swarm presses against the feasible region's edge."""
+    if feasible is None:
+        return values
+    values = np.array(values, dtype=float, copy=True)
+    n_failed = 0
+    for i in np.argsort(-values, kind="stable"):
+        if not values[i] > floor:
+            break
+        if (max_failures is None or n_failed < max_failures) and feasible(x[i]):
+            break
+        values[i] = -np.inf
+        n_failed += 1
+    return values
+
+
 def pso_maximise(
     objective: BatchObjective,
     low: np.ndarray,
@@ -40,14 +68,16 @@ def pso_maximise(
     settings: PSOSettings,
     rng: np.random.Generator,
     progress: Callable[[int, int], None] | None = None,
+    feasible: Feasible | None = None,
 ) -> SearchResult:
-    """Global-best PSO; positions are clipped to [low, high] so every evaluation is in bounds."""
+    """Global-best PSO; positions are clipped to [low, high] so every evaluation is in bounds.
+    With `feasible`, the swarm's best is only ever a design that passes it."""
     low, high = np.asarray(low, float), np.asarray(high, float)
     span = high - low
     n, d = settings.n_particles, len(low)
     x = rng.uniform(low, high, (n, d))
     v = rng.uniform(-span, span, (n, d)) * 0.1
-    values = objective(x)
+    values = discard_infeasible_leaders(x, objective(x), -np.inf, feasible)
     own_best, own_value = x.copy(), values.copy()
     g = int(np.argmax(own_value))
     history = []
@@ -56,7 +86,7 @@ def pso_maximise(
         v = settings.w * v + settings.c1 * r1 * (own_best - x) + settings.c2 * r2 * (own_best[g] - x)
         v = np.clip(v, -span, span)
         x = np.clip(x + v, low, high)
-        values = objective(x)
+        values = discard_infeasible_leaders(x, objective(x), own_value[g], feasible)
         improved = values > own_value
         own_best[improved], own_value[improved] = x[improved], values[improved]
         g = int(np.argmax(own_value))

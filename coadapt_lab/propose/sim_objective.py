@@ -14,9 +14,15 @@ from coadapt_lab.tasks import WalkForward
 
 
 class SimObjective:
-    def __init__(self, adapter: HardwareAdapter, agent: CoadaptationAgent, space: DesignSpace, seed: int):
-        self.adapter, self.agent, self.space, self.seed = adapter, agent, space, seed
-        self.task = WalkForward()
+    def __init__(
+        self,
+        adapter: HardwareAdapter,
+        agent: CoadaptationAgent,
+        space: DesignSpace,
+        task: WalkForward,
+        seed: int,
+    ):
+        self.adapter, self.agent, self.space, self.task, self.seed = adapter, agent, space, task, seed
         self.n_rollouts = 0
 
     def __call__(self, designs: np.ndarray) -> np.ndarray:
