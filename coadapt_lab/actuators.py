@@ -2,8 +2,9 @@
 
 Each joint follows HEBI's position controller (hardware/daisy/robot.toml, from Daisy's
 gains18.xml): an explicit torque `kp * (target - q) - damping * dq`, clipped to the controller's
-output limit and to the motor's torque-speed line (peak torque at rest, none at top speed when
-driving; braking is limited by the output limit alone). The commanded target itself moves towards
+output limit and, in the direction the joint moves, to the motor's torque-speed line (peak torque
+at rest, none at top speed, braking beyond it: a load cannot drive a geared motor much past its
+top speed). Against the motion only the output limit applies. The commanded target itself moves towards
 each new command at no more than the joint's top speed, as a real command stream would: a policy
 cannot ask a joint to jump a radian in one 50 ms step.
 """
@@ -40,11 +41,13 @@ class PositionActuators:
 
     def torques(self, target: np.ndarray, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """(n,) joint torques in N*m for targets and measured positions (rad) and speeds (rad/s)."""
-        wanted = self.kp * (target - position) - self.damping * velocity
-        driving = np.sign(wanted) == np.sign(velocity)
-        motor = self.peak_torque * np.clip(1.0 - np.abs(velocity) / self.max_speed, 0.0, 1.0)
-        limit = np.where(driving, np.minimum(self.effort_limit, motor), self.effort_limit)
-        return np.clip(wanted, -limit, limit)
+        wanted = np.clip(
+            self.kp * (target - position) - self.damping * velocity, -self.effort_limit, self.effort_limit
+        )
+        direction = np.sign(velocity)
+        # most torque along the motion: the torque-speed line, negative (braking) past top speed
+        along = np.maximum(self.peak_torque * (1.0 - np.abs(velocity) / self.max_speed), -self.effort_limit)
+        return np.where(wanted * direction > along, direction * along, wanted)
 
     def ramp(self, current: np.ndarray, commanded: np.ndarray, dt: float) -> np.ndarray:
         """The target after `dt` seconds of moving from `current` towards `commanded` at no more

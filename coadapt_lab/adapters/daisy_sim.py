@@ -102,7 +102,9 @@ class DaisySimAdapter:
                 self._body,
                 j,
                 lateralFriction=FOOT_FRICTION,
-                maxJointVelocity=joint.actuator.max_speed,
+                # PyBullet keeps one velocity cap per body: a safety net above every joint's
+                # top speed (the actuator model brakes each joint at its own)
+                maxJointVelocity=2 * float(self.model.max_speeds.max()),
                 jointLowerLimit=joint.lower,
                 jointUpperLimit=joint.upper,
             )

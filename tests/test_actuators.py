@@ -1,0 +1,59 @@
+"""The actuator model: HEBI's position controller with its output limit, the motor's
+torque-speed line, and targets that move no faster than the joint can."""
+
+import numpy as np
+import pytest
+
+from coadapt_lab.actuators import PositionActuators
+from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.robot import RobotModel
+
+
+@pytest.fixture(scope="module")
+def actuators(space):
+    return PositionActuators.of(RobotModel(space.original()))
+
+
+def test_the_gains_and_limits_are_hebi_s_for_base_shoulder_and_elbow(actuators):
+    assert actuators.kp[:3].tolist() == [15.0, 30.0, 15.0]
+    assert actuators.effort_limit[:3].tolist() == [10.0, 20.0, 10.0]
+
+
+def test_a_small_error_gets_the_proportional_torque_and_a_large_one_the_limit(actuators):
+    n = len(actuators.kp)
+    small = actuators.torques(np.full(n, 0.1), np.zeros(n), np.zeros(n))
+    np.testing.assert_allclose(small, 0.1 * actuators.kp)
+    large = actuators.torques(np.full(n, -3.0), np.zeros(n), np.zeros(n))
+    np.testing.assert_allclose(large, -actuators.effort_limit)
+
+
+def test_a_motor_at_top_speed_cannot_drive_further_but_brakes_with_its_full_limit(actuators):
+    n = len(actuators.kp)
+    at_speed = actuators.max_speed.copy()
+    driving = actuators.torques(np.full(n, 3.0), np.zeros(n), at_speed)
+    np.testing.assert_allclose(driving, 0.0, atol=1e-12)
+    braking = actuators.torques(np.full(n, -3.0), np.zeros(n), at_speed)
+    np.testing.assert_allclose(braking, -actuators.effort_limit)
+
+
+def test_a_target_ramps_towards_a_command_at_the_joint_s_top_speed(actuators):
+    n = len(actuators.kp)
+    target = actuators.ramp(np.zeros(n), np.full(n, 1.0), 0.01)
+    np.testing.assert_allclose(target, actuators.max_speed * 0.01)
+    assert np.array_equal(actuators.ramp(np.zeros(n), np.full(n, 1e-4), 0.01), np.full(n, 1e-4))
+
+
+def test_in_the_simulation_joints_stay_near_their_top_speed_and_within_their_torque_limit(space):
+    sim = DaisySimAdapter()
+    sim.mount(space.original())
+    observation, _ = sim.reset(0)
+    rng = np.random.default_rng(0)
+    speeds = []
+    for _ in range(40):
+        observation, info = sim.step(rng.choice([-1.0, 1.0], 18))  # the harshest commands
+        assert np.all(np.abs(info["joint_torques"]) <= sim.model.effort_limits + 1e-9)
+        speeds.append(np.abs(observation[18:36]) / sim.model.max_speeds)
+    sim.close()
+    # impacts and the robot's weight can back-drive a joint past its top speed for a moment;
+    # the motor brakes it back
+    assert np.quantile(speeds, 0.95) <= 1.05 and np.max(speeds) < 1.6

@@ -1,0 +1,62 @@
+"""The task: the reward from base poses (with its two stated deviations from the paper) and the
+walk figures a lab judges a trial by."""
+
+import numpy as np
+import pytest
+
+from coadapt_lab.tasks import WalkForward
+
+UPRIGHT = 0.24  # m, the stock chassis height
+
+
+def poses_along_x(xs, z=UPRIGHT, yaw=0.0):
+    """(T+1, 7) base poses moving along x at height z, turned by yaw about z."""
+    xs = np.asarray(xs, float)
+    poses = np.zeros((len(xs), 7))
+    poses[:, 0] = xs
+    poses[:, 2] = z
+    poses[:, 5] = np.sin(np.asarray(yaw) / 2)
+    poses[:, 6] = np.cos(np.asarray(yaw) / 2)
+    return poses
+
+
+def test_signed_progress_pays_nothing_for_rocking_back_and_forth():
+    rocking = poses_along_x([0.0, 0.02, 0.0, 0.02, 0.0])
+    assert WalkForward().rewards(rocking).sum() == pytest.approx(0.0, abs=1e-6)
+    paper = WalkForward(clip_backward_progress=True, progress_only_upright=False)
+    assert paper.rewards(rocking).sum() == pytest.approx(2 * 0.02 / 0.066, rel=1e-5)
+
+
+def test_walking_one_metre_earns_its_distance_over_the_step_scale():
+    walk = poses_along_x(np.linspace(0.0, 1.0, 201))
+    assert WalkForward().rewards(walk).sum() == pytest.approx(1.0 / 0.066, rel=1e-5)
+
+
+def test_a_body_on_its_belly_earns_no_forward_progress_but_is_charged_for_going_back():
+    sliding = poses_along_x(np.linspace(0.0, 0.5, 11), z=0.05)
+    assert WalkForward().rewards(sliding).sum() == pytest.approx(0.0, abs=1e-6)
+    back = poses_along_x(np.linspace(0.0, -0.5, 11), z=0.05)
+    assert WalkForward().rewards(back).sum() == pytest.approx(-0.5 / 0.066, rel=1e-5)
+
+
+def test_the_turn_penalty_charges_every_step_away_from_the_start_orientation():
+    turned = poses_along_x(np.zeros(11), yaw=np.r_[0.0, np.full(10, 0.2)])
+    assert WalkForward().rewards(turned).sum() == pytest.approx(-0.25 * 0.2 * 10, rel=1e-4)
+
+
+def test_the_summary_reports_distance_heading_heights_and_a_fall():
+    task = WalkForward()
+    heights = np.r_[np.full(5, UPRIGHT), 0.06, np.full(5, UPRIGHT)]
+    poses = poses_along_x(np.linspace(0.0, 1.2, 11), z=heights, yaw=np.linspace(0.1, 0.4, 11))
+    walk = task.summary(poses)
+    direction = np.array([np.cos(0.1), np.sin(0.1)])
+    assert walk.forward_m == pytest.approx(1.2 * direction[0], rel=1e-6)
+    assert walk.heading_change_rad == pytest.approx(0.3, abs=1e-9)
+    assert walk.min_height_m == pytest.approx(0.06) and walk.fell
+    assert not task.summary(poses_along_x(np.linspace(0, 1, 11))).fell
+
+
+def test_a_flipped_body_counts_as_a_fall():
+    poses = poses_along_x(np.zeros(3))
+    poses[-1, 3:7] = [1.0, 0.0, 0.0, 0.0]  # rolled upside down
+    assert WalkForward().summary(poses).fell
