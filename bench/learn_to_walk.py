@@ -3,6 +3,7 @@ project per seed, with a deterministic evaluation every K training episodes.
 
     python bench/learn_to_walk.py [--seeds 0,1,2] [--episodes 150] [--eval-every 10]
                                   [--design stock|NAME=VALUE,...] [--jobs 2] [--out DIR]
+                                  [--set SECTION.KEY=VALUE ...]
 
 Prints, per evaluation: forward distance in the episode (m), heading change (rad), mean and
 minimum chassis height (m), episode length (steps), return, and whether it fell. Target
@@ -28,18 +29,32 @@ TARGET_FORWARD_M = 1.0
 TARGET_HEADING_RAD = 0.3
 
 
-def _configure(project_root: Path, eval_every: int, updates: tuple[int, int] | None) -> None:
-    """Rewrite coadapt.toml with the benchmark's evaluation interval (and update budget)."""
-    from coadapt_lab.config import read_config, to_toml
+def _configure(project_root: Path, args: argparse.Namespace) -> None:
+    """Rewrite coadapt.toml with the benchmark's evaluation interval (and any --updates, --set)."""
+    import tomllib
+
+    from coadapt_lab.config import parse_config, read_config, to_toml
 
     path = project_root / "coadapt.toml"
     config = read_config(path)
-    schedule = replace(config.schedule, eval_every=eval_every)
-    if updates is not None:
-        schedule = replace(
-            schedule, individual_updates_per_episode=updates[0], population_updates_per_episode=updates[1]
+    config = replace(config, schedule=replace(config.schedule, eval_every=args.eval_every))
+    if args.updates is not None:
+        individual, population = args.updates
+        config = replace(
+            config,
+            schedule=replace(
+                config.schedule,
+                individual_updates_per_episode=individual,
+                population_updates_per_episode=population,
+            ),
         )
-    path.write_text(to_toml(replace(config, schedule=schedule)))
+    for setting in args.set:  # SECTION.KEY=VALUE, the value in TOML syntax
+        name, value = setting.split("=", 1)
+        section, key = name.split(".", 1)
+        parsed = tomllib.loads(f"value = {value}")["value"]
+        config = replace(config, **{section: replace(getattr(config, section), **{key: parsed})})
+    text = to_toml(config)
+    path.write_text(to_toml(parse_config(text, path)))  # checked like a lab's own edit
 
 
 def run_seed(seed: int, args: argparse.Namespace, root: Path) -> list[dict[str, Any]]:
@@ -53,7 +68,7 @@ def run_seed(seed: int, args: argparse.Namespace, root: Path) -> list[dict[str, 
 
     project_root = root / f"seed{seed}"
     init_project(project_root, "daisy", seed, "paper").close()
-    _configure(project_root, args.eval_every, args.updates)
+    _configure(project_root, args)
     project = Project(project_root)
     space = project.design_space
     design = space.from_mapping(args.design, base=space.original())
@@ -108,9 +123,15 @@ def main() -> None:
     parser.add_argument("--updates", type=lambda s: tuple(map(int, s.split(","))), default=None)
     parser.add_argument("--jobs", type=int, default=min(3, os.cpu_count() or 1))
     parser.add_argument("--out", type=Path, default=None, help="folder for the projects and results.json")
+    parser.add_argument(
+        "--threads", type=int, default=None, help="torch threads per seed (default: cores / jobs)"
+    )
+    parser.add_argument(
+        "--set", action="append", default=[], help="SECTION.KEY=VALUE, a coadapt.toml override"
+    )
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
-    args.threads = max(1, (os.cpu_count() or 1) // min(args.jobs, len(seeds)))
+    args.threads = args.threads or max(1, (os.cpu_count() or 1) // min(args.jobs, len(seeds)))
     root = args.out or Path(tempfile.mkdtemp(prefix="learn-to-walk-"))
     root.mkdir(parents=True, exist_ok=True)
     print(f"projects in {root}; {len(seeds)} seeds, {args.episodes} episodes, eval every {args.eval_every}")

@@ -109,7 +109,7 @@ def init(
 @app.command()
 def status(project: ProjectOption = None, as_json: JsonOption = False) -> None:
     """Show the project: robot, seed, designs with their episodes and best evaluations, totals."""
-    from coadapt_lab.project import best_design, headline, open_project, status_report
+    from coadapt_lab.project import best_design, headline, open_project, short_headline, status_report
 
     with open_project(project) as opened:
         report = status_report(opened)
@@ -120,15 +120,17 @@ def status(project: ProjectOption = None, as_json: JsonOption = False) -> None:
         f"[bold]{report['project']}[/]  robot {report['robot']}  seed {report['seed']}  "
         f"preset {report['preset']}"
     )
-    table = Table("design", "origin", "status", "episodes", "best evaluation", "predicted")
+    table = Table("design", "origin", "status", "episodes", "best evaluation", "fell", "predicted")
     for d in report["designs"]:  # type: ignore[union-attr]
         marker = " *" if d["id"] == report["current_design"] else ""
+        evaluation = d["best_evaluation"]
         table.add_row(
             d["label"] + marker,
             d["origin"],
             d["status"],
             str(d["episodes"]),
-            headline(d["best_evaluation"]) if d["best_evaluation"] else "-",
+            short_headline(evaluation),
+            "-" if evaluation is None else f"{evaluation['evaluations_fell']}/{evaluation['evaluations']}",
             "-" if d["predicted_objective"] is None else f"{d['predicted_objective']:.2f}",
         )
     out.print(table)

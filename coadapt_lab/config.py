@@ -34,8 +34,11 @@ class SACConfig:
     lr: float = 3e-4
     gamma: float = 0.99
     tau: float = 0.005  # Polyak factor of the target networks
-    alpha: float = 0.01  # entropy temperature (fixed unless auto_alpha)
-    auto_alpha: bool = False  # tune alpha towards target entropy -|A|
+    alpha: float = 0.01  # entropy temperature (the start value when auto_alpha)
+    # tune alpha towards the target entropy -|A| (the paper fixes 0.01: against this task's
+    # rewards of ~0.1 per step, a fixed 0.01 pays more for noisy actions than walking does)
+    auto_alpha: bool = True
+    grad_clip: float = 1.0  # each gradient element is clamped to +-this (the official code)
     matmul_precision: str = "auto"  # auto (bf16 where the CPU has AMX) | float32 | bfloat16
 
 

@@ -232,6 +232,15 @@ def best_design(designs: list[dict[str, Any]]) -> dict[str, Any] | None:
     )
 
 
+def short_headline(evaluation: dict[str, Any] | None) -> str:
+    """One evaluation in a table cell: `1.24 m, -0.05 rad, R 14.1`, `-` before any."""
+    if evaluation is None:
+        return "-"
+    if evaluation["forward_m"] is None:
+        return f"R {evaluation['return']:.1f}"
+    return f"{evaluation['forward_m']:.2f} m, {evaluation['heading_change_rad']:+.2f} rad, R {evaluation['return']:.1f}"
+
+
 def headline(evaluation: dict[str, Any] | None) -> str:
     """One evaluation in words, e.g. `1.24 m in 10 s, heading -0.05 rad, return 14.1`."""
     if evaluation is None:

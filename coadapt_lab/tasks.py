@@ -59,6 +59,7 @@ class WalkForward:
 
     step_scale: float = 0.066  # m per control step that earns reward 1 (paper)
     turn_penalty: float = 0.25  # per rad of rotation from the start orientation (paper)
+    penalise_tilt: bool = True  # false: only the change of heading is penalised, not roll and pitch
     clip_backward_progress: bool = False  # true: the paper's max(Δy, 0)
     progress_only_upright: bool = True  # false: the paper's progress on every step
     fall_height: float = 0.08  # m: a chassis centre this low has the chassis (0.08 m tall) down
@@ -73,7 +74,11 @@ class WalkForward:
             progress = np.maximum(progress, 0.0)
         if self.progress_only_upright:
             progress = np.where(poses[1:, 2] >= self.fall_height, progress, np.minimum(progress, 0.0))
-        turn = quaternion_angle(poses[0, 3:7], poses[1:, 3:7])
+        if self.penalise_tilt:
+            turn = quaternion_angle(poses[0, 3:7], poses[1:, 3:7])
+        else:
+            start = heading_angle(poses[0, 3:7])
+            turn = np.abs([(heading_angle(q) - start + np.pi) % (2 * np.pi) - np.pi for q in poses[1:, 3:7]])
         return (progress / self.step_scale - self.turn_penalty * turn).astype(np.float32)
 
     def flipped(self, base_pose: np.ndarray) -> bool:

@@ -2,7 +2,11 @@ import hashlib
 import json
 from pathlib import Path
 
+import numpy as np
+import pytest
 from conftest import assert_user_error, run_cli
+
+from coadapt_lab.episodes import Episode
 
 
 def snapshot(root: Path) -> dict[str, str]:
@@ -157,3 +161,37 @@ def test_train_catches_up_on_stored_episodes(tmp_path):
 def test_adapters_lists_the_built_in_simulation():
     result = run_cli("adapters", "--json")
     assert json.loads(result.stdout)["daisy-sim"] == "coadapt_lab.adapters.daisy_sim:DaisySimAdapter"
+
+
+def _evaluation(forward, height, steps=200):
+    poses = np.zeros((steps + 1, 7), np.float32)
+    poses[:, 0] = np.linspace(0.0, forward, steps + 1)
+    poses[:, 2] = height
+    poses[:, 6] = 1.0
+    return Episode(
+        observations=np.zeros((steps + 1, 43), np.float32),
+        actions=np.full((steps, 18), forward, np.float32),
+        rewards=np.full(steps, forward / steps / 0.066, np.float32),
+        terminated=False,
+        truncated=True,
+        base_poses=poses,
+        purpose="eval",
+    )
+
+
+def test_status_names_the_best_evaluation_with_its_distance_and_marks_a_design_that_fell(tmp_path):
+    from coadapt_lab.project import init_project, start_design
+
+    with init_project(tmp_path / "lab", robot="daisy", seed=0, preset="quick") as project:
+        diver = start_design(project, project.design_space.original().as_dict(), "initial")
+        project.store.add_episode(diver, _evaluation(2.0, 0.05))  # far, but on its belly
+        walker = start_design(project, project.design_space.original().as_dict(), "manual")
+        project.store.add_episode(walker, _evaluation(1.1, 0.24))
+    result = run_cli("status", "-p", str(tmp_path / "lab"))
+    assert result.returncode == 0, result.stderr
+    assert "best design: design-0002 (1.10 m in 10 s, heading +0.00 rad" in result.stdout
+    assert "2.00 m" in result.stdout and "1/1" in result.stdout  # design-0001's only evaluation fell
+    status = json.loads(run_cli("status", "--json", "-p", str(tmp_path / "lab")).stdout)
+    first, second = status["designs"]
+    assert first["best_evaluation"]["fell"] and not second["best_evaluation"]["fell"]
+    assert second["best_evaluation"]["forward_m"] == pytest.approx(1.1, rel=1e-5)

@@ -67,7 +67,9 @@ def test_with_a_feasibility_check_the_best_is_the_best_feasible_design_and_only_
         checked.append(x.copy())
         return bool(x[8] <= 1.0)
 
-    result = maximise(shifted_sphere, LOW, HIGH, PSOSettings(100, 150), np.random.default_rng(1), None, feasible)
+    result = maximise(
+        shifted_sphere, LOW, HIGH, PSOSettings(100, 150), np.random.default_rng(1), None, feasible
+    )
     assert result.best[8] <= 1.0
     expected = np.where(np.arange(9) == 8, 1.0, SHIFT)  # SHIFT projected onto the feasible side
     assert np.max(np.abs(result.best - expected)) < tolerance

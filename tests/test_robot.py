@@ -34,11 +34,18 @@ def test_base_range_is_offset_by_the_design(design):
         assert joint.upper == pytest.approx(0.35 + leg.base_offset)
 
 
-def test_actions_map_zero_to_stand_and_ends_to_limits():
+def test_actions_map_zero_to_stand_and_ends_to_the_working_range_within_the_limits():
     model = RobotModel(SPACE.original())
     np.testing.assert_allclose(model.action_to_positions(np.zeros(18)), model.stand_pose)
-    np.testing.assert_allclose(model.action_to_positions(np.ones(18)), model.upper_limits)
-    np.testing.assert_allclose(model.action_to_positions(-np.ones(18)), model.lower_limits)
+    ranges = np.array([j.action_range for j in model.joints])
+    high = np.minimum(model.stand_pose + ranges, model.upper_limits)
+    low = np.maximum(model.stand_pose - ranges, model.lower_limits)
+    np.testing.assert_allclose(model.action_to_positions(np.ones(18)), high)
+    np.testing.assert_allclose(model.action_to_positions(-np.ones(18)), low)
+    # the base joints span their whole (design-offset) range; the shoulders are cut by pi/3
+    np.testing.assert_allclose(high[0::3], model.upper_limits[0::3])
+    np.testing.assert_allclose(high[1::3], model.upper_limits[1::3])
+    assert np.all(low[1::3] > model.lower_limits[1::3]) and np.all(low[2::3] > model.lower_limits[2::3])
     a = np.random.default_rng(0).uniform(-1, 1, 18)
     np.testing.assert_allclose(model.positions_to_action(model.action_to_positions(a)), a, atol=1e-9)
 

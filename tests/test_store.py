@@ -1,3 +1,4 @@
+import json
 import sqlite3
 
 import numpy as np
@@ -6,7 +7,7 @@ import sqlite_utils
 
 from coadapt_lab.episodes import Episode
 from coadapt_lab.errors import NotFound
-from coadapt_lab.store import SCHEMA_VERSION, Store, migrations
+from coadapt_lab.store import SCHEMA_VERSION, Store, m001_initial_schema, migrations
 
 
 def make_episode(n_steps=5, seed=0):
@@ -67,3 +68,65 @@ def test_duplicate_episode_hash_is_refused(tmp_path):
 def test_unknown_design_is_not_found(tmp_path):
     with pytest.raises(NotFound, match="design-0042"):
         Store(tmp_path / "db.sqlite").design(42)
+
+
+def walking_episode(purpose, forward, height):
+    poses = np.zeros((11, 7), np.float32)
+    poses[:, 0] = np.linspace(0.0, forward, 11)
+    poses[:, 2] = height
+    poses[:, 6] = 1.0
+    return Episode(
+        observations=np.zeros((11, 43), np.float32),
+        actions=np.full((10, 18), forward, np.float32),  # distinct content per episode
+        rewards=np.full(10, forward, np.float32),
+        terminated=False,
+        truncated=True,
+        base_poses=poses,
+        purpose=purpose,
+    )
+
+
+def test_the_walk_summary_migration_fills_in_episodes_stored_before_it(tmp_path):
+    db = sqlite_utils.Database(tmp_path / "db.sqlite")
+    first_release = sqlite_utils.Migrations("coadapt_lab")
+    first_release()(m001_initial_schema)
+    first_release.apply(db)
+    db["designs"].insert(
+        {"id": 1, "created_at": "t", "origin": "initial", "params": "{}", "status": "active"}
+    )
+    episode = walking_episode("eval", 0.8, 0.24)
+    arrays = episode.arrays()
+    db["episodes"].insert(
+        {
+            "design_id": 1,
+            "source": "adapter",
+            "purpose": "eval",
+            "created_at": "t",
+            "n_steps": 10,
+            "return": 8.0,
+            "terminated": 0,
+            "truncated": 1,
+            "sha256": episode.sha256(),
+            "metadata": "{}",
+            "arrays": json.dumps(
+                {k: {"dtype": "float32", "shape": list(a.shape)} for k, a in arrays.items()}
+            ),
+            **{k: a.tobytes() for k, a in arrays.items()},
+        }
+    )
+    db.close()
+    walk = Store(tmp_path / "db.sqlite").episode_summaries()[0].walk  # opening applies m002
+    assert walk is not None and walk.forward_m == pytest.approx(0.8, rel=1e-5) and not walk.fell
+
+
+def test_the_best_evaluation_is_the_best_one_that_did_not_fall(tmp_path):
+    store = Store(tmp_path / "db.sqlite")
+    design = store.add_design({"a": 1.0}, "initial")
+    store.add_episode(design, walking_episode("train", 2.0, 0.24))  # training never counts
+    store.add_episode(design, walking_episode("eval", 0.9, 0.05))  # the best return, but it fell
+    upright = store.add_episode(design, walking_episode("eval", 0.5, 0.24))
+    best = store.best_evaluations()[design]
+    assert best.id == upright and not best.walk.fell
+    fallen_only = store.add_design({"a": 2.0}, "initial")
+    store.add_episode(fallen_only, walking_episode("eval", 0.7, 0.05))
+    assert store.best_evaluations()[fallen_only].walk.fell

@@ -37,6 +37,14 @@ def matmul_autocast(dtype: torch.dtype) -> contextlib.AbstractContextManager:
     return torch.autocast("cpu", dtype=dtype)
 
 
+def clamp_gradients(parameters: list[torch.Tensor], clip: float) -> None:
+    """Clamp every gradient element to [-clip, clip] (the official co-adaptation code's hooks)."""
+    grads = [p.grad for p in parameters if p.grad is not None]
+    if grads:
+        torch._foreach_clamp_min_(grads, -clip)
+        torch._foreach_clamp_max_(grads, clip)
+
+
 def _adam(params: object, lr: float) -> torch.optim.Adam:
     return torch.optim.Adam(params, lr=lr, fused=True)  # type: ignore[arg-type]
 
@@ -63,6 +71,8 @@ class SAC:
         self.qf_target = copy.deepcopy(self.qf).requires_grad_(False)
         self.target_entropy = -float(n_act)
         self.log_alpha = torch.tensor([float(torch.tensor(config.alpha).log())], requires_grad=True)
+        self._qf_parameters = list(self.qf.parameters())
+        self._actor_parameters = list(self.actor.parameters())
         self._new_optimizers()
         self.dtype = compute_dtype(config.matmul_precision)
         self.n_updates = 0
@@ -96,6 +106,7 @@ class SAC:
         qf_loss = (qf_values - next_q_value).pow(2).mean(dim=(1, 2)).sum()
         self.q_optimizer.zero_grad(set_to_none=True)
         qf_loss.backward()
+        clamp_gradients(self._qf_parameters, cfg.grad_clip)
         self.q_optimizer.step()
 
         # 3. actor loss: alpha * log pi(a|s) - min_i Q_i(s, a), a ~ pi(.|s); critic weights held
@@ -104,6 +115,7 @@ class SAC:
         actor_loss = (alpha * log_pi - qf_pi).mean()
         self.actor_optimizer.zero_grad(set_to_none=True)
         actor_loss.backward()
+        clamp_gradients(self._actor_parameters, cfg.grad_clip)
         self.actor_optimizer.step()
 
         # 4. temperature loss (only with automatic entropy tuning)
