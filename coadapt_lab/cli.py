@@ -189,12 +189,13 @@ def design_show(
     as_json: JsonOption = False,
 ) -> None:
     """Show one design: its parameters (mm and degrees), origin, status and episodes."""
-    from coadapt_lab.project import open_project
+    from coadapt_lab.project import best_evaluation_report, headline, open_project
 
     with open_project(project) as opened:
         row = opened.store.design(design_id)
         design = opened.design_space.from_mapping(row.params)
         n_episodes, n_transitions, best = opened.store.counts().get(design_id, (0, 0, None))
+        evaluation = best_evaluation_report(opened.store, opened.config.sim.control_hz).get(design_id)
     if as_json:
         print_json(
             {
@@ -210,6 +211,7 @@ def design_show(
                 "episodes": n_episodes,
                 "transitions": n_transitions,
                 "best_return": best,
+                "best_evaluation": evaluation,
             }
         )
         return
@@ -221,7 +223,7 @@ def design_show(
     for (name, shown), value in zip(design.display(), design.values):
         table.add_row(name, shown, f"{value:.6g}")
     out.print(table)
-    out.print(f"{n_episodes} episodes, best return {best if best is not None else '-'}")
+    out.print(f"{n_episodes} training episodes; best evaluation: {headline(evaluation)}")
 
 
 @design_app.command("abandon")
@@ -548,7 +550,7 @@ def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: 
         trained = [e for e in report.episodes if e["purpose"] == "train"]
         out.print(
             f"{len(trained)} training episodes stored"
-            + (f", best return {max(e['return'] for e in trained):.2f}" if trained else "")
+            + (f", best training return {max(e['return'] for e in trained):.2f}" if trained else "")
         )
     if report.interrupted:
         err.print(
@@ -700,7 +702,7 @@ def report(
     ] = None,
     project: ProjectOption = None,
 ) -> None:
-    """Write PNG plots (best return per design, learning curves, parameters, design space) and
+    """Write PNG plots (best evaluation per design, learning curves, parameters, design space) and
     report.md."""
     from coadapt_lab.project import open_project
     from coadapt_lab.report import write_report

@@ -94,6 +94,7 @@ class SimConfig:
     start_joint_noise: float = 0.05  # rad, uniform +- on every joint at reset
     start_drop_height: float = 0.02  # m, above the standing height
     start_yaw_noise: float = 0.1  # rad, uniform +-
+    rate_limit_targets: bool = True  # each joint's target moves at no more than its top speed
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,9 @@ delivers it by sagging (torque / kp) below its target, and the sagged pose is so
 until it settles. A design fails when a joint needs more than its controller's output limit, the
 tripod would tip (the centre of mass outside its feet), or the chassis sags below the clearance.
 
-Measured against the simulation (hardware/README.md): the stock design's tripod needs 0.81 of the
-elbow and shoulder limits here, and 0.76 in PyBullet holding the same tripod.
+Held against the simulation (tests/test_support.py): the stock design's tripod needs 0.84 of a
+joint's limit here and 0.75 in PyBullet holding the same tripod (0.38 and 0.33 with 0.15 m
+segments): the check errs on the side of caution.
 """
 
 from __future__ import annotations

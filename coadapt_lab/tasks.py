@@ -8,10 +8,11 @@ Episodes have a fixed length (the paper states no termination for Daisy): ending
 would spare the turn penalty of every remaining step and so pay better than walking. A fall is
 not an end but a fact of the episode (`WalkSummary.fell`), reported beside the return.
 
-Two deviations from the paper's reward, each a switch in coadapt.toml's [task] (docs/task.md):
+Three deviations from the paper's reward, each a switch in coadapt.toml's [task] (docs/task.md):
 progress is signed (the paper's max(Δy, 0) pays for rocking back and forth on the spot: measured
-here, SAC found returns of 12 with no net progress), and a step earns progress only while the
-chassis is off the ground (a body sliding on its belly is not walking).
+here, SAC found returns of 12 with no net progress), the turn penalty charges the change of
+heading, not the sway of a walking body, and a step earns progress only while the chassis is off
+the ground (a body sliding on its belly is not walking).
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ class WalkForward:
 
     step_scale: float = 0.066  # m per control step that earns reward 1 (paper)
     turn_penalty: float = 0.25  # per rad of rotation from the start orientation (paper)
-    penalise_tilt: bool = True  # false: only the change of heading is penalised, not roll and pitch
+    penalise_tilt: bool = False  # true: the paper's whole rotation; false: the change of heading only
     clip_backward_progress: bool = False  # true: the paper's max(Δy, 0)
     progress_only_upright: bool = True  # false: the paper's progress on every step
     fall_height: float = 0.08  # m: a chassis centre this low has the chassis (0.08 m tall) down

@@ -243,3 +243,12 @@ def test_the_first_episodes_of_a_design_act_with_the_population_policy(project, 
     n = project.config.schedule.population_policy_episodes
     assert learner.acts_with_population(1) == (2 < n)
     assert learner.acts_with_population(99)
+
+
+def test_a_design_s_population_policy_episodes_only_collect_data(project, space):
+    project = tiny_project(project)
+    n = project.config.schedule.population_policy_episodes
+    learner = run_episodes(project, space, range(n))
+    assert learner.agent.individual.n_updates == 0 and learner.agent.population.n_updates == 0
+    run_episodes(project, space, [n], learner)
+    assert learner.agent.individual.n_updates == TINY["individual_updates_per_episode"]

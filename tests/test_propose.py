@@ -91,6 +91,9 @@ def learning_project(project):
         proposal__pso_particles=120,
         proposal__pso_iterations=40,
         proposal__min_episodes_to_exploit=10,
+        # the synthetic task's best design is not a body that could carry itself: these tests
+        # are about the search on the critic; the support check has its own tests below
+        proposal__support_check=False,
     )
 
 
@@ -308,3 +311,34 @@ def test_the_sim_baseline_scores_candidates_by_rollouts_in_the_simulation(traine
     assert proposal.row.origin == "exploit" and details["strategy"] == "sim"
     assert details["adapter"] == "daisy-sim" and len(details["history"]) == 1
     assert np.isfinite(proposal.row.predicted_objective)
+
+
+def test_with_the_support_check_the_exploit_and_its_alternatives_all_carry_themselves(trained):
+    project = configure(trained, proposal__support_check=True)
+    proposal = propose_next(project, Q).as_dict(project)
+    assert proposal["origin"] == "exploit"
+    space = project.design_space
+    for params, reported in [(proposal["params"], proposal["support"])] + [
+        (a["params"], a["support"]) for a in proposal["alternatives"]
+    ]:
+        check = check_support(space.from_mapping(params), "daisy", project.config.proposal.min_clearance)
+        assert check.stands and reported["stands"]
+        assert reported["torque_margin"] == pytest.approx(check.torque_margin)
+    # the unconstrained optimum (the synthetic TARGET) cannot: the check moved the proposal
+    assert not check_support(space.from_mapping({**HELD, **target_params(space)}), "daisy", 0.05).stands
+
+
+def target_params(space):
+    unit = space.to_unit(space.original().vector)
+    for name, value in zip(FREE, TARGET):
+        unit[space.names.index(name)] = value
+    return dict(zip(space.names, map(float, space.from_unit(unit))))
+
+
+def test_a_proposal_that_no_body_could_carry_is_refused_and_nothing_is_recorded(trained):
+    project = configure(trained, proposal__support_check=True)
+    long_legs = {n: 0.5 for n in project.design_space.names if n.endswith(("upper", "lower"))}
+    n_designs = len(project.store.designs())
+    with pytest.raises(ProposalRefused, match="stand"):
+        propose_next(project, ProposalOptions("q", "pso", "random", fixed=long_legs))
+    assert len(project.store.designs()) == n_designs

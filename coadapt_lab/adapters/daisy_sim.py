@@ -157,7 +157,10 @@ class DaisySimAdapter:
         dt = 1.0 / self.config.physics_hz
         p = self._client
         for _ in range(self.n_substeps):
-            self._targets = self.actuators.ramp(self._targets, commanded, dt)
+            if self.config.rate_limit_targets:
+                self._targets = self.actuators.ramp(self._targets, commanded, dt)
+            else:
+                self._targets = commanded
             states = p.getJointStates(self._body, self._joint_ids)
             positions = np.fromiter((s[0] for s in states), float, len(states))
             velocities = np.fromiter((s[1] for s in states), float, len(states))

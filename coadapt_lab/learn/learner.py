@@ -32,6 +32,8 @@ class Learner:
         self.replay = ReplayData(n_obs, n_act, {})
         self.last_trained_episode = 0
         self.episode_design: dict[int, int] = {}  # training episode id -> design id, in id order
+        self.episode_rank: dict[int, int] = {}  # training episode id -> its place on its design (0, 1, ...)
+        self._n_on_design: dict[int, int] = {}  # design id -> training episodes so far
         for row in project.store.designs():
             self.replay.set_design(row.id, self._scaled(row.effective_params))
         for episode_id, design_id, terminated, arrays in project.store.iter_episode_arrays(
@@ -72,14 +74,15 @@ class Learner:
             )
         )
         self.episode_design[episode_id] = design_id
+        self.episode_rank[episode_id] = self._n_on_design.get(design_id, 0)
+        self._n_on_design[design_id] = self.episode_rank[episode_id] + 1
 
     def untrained_episodes(self) -> list[int]:
         return [e for e in self.episode_design if e > self.last_trained_episode]
 
     def acts_with_population(self, design_id: int) -> bool:
         """The first episodes on a new design act with the population policy (DESIGN.md §4)."""
-        n_done = sum(1 for d in self.episode_design.values() if d == design_id)
-        return n_done < self.schedule.population_policy_episodes
+        return self._n_on_design.get(design_id, 0) < self.schedule.population_policy_episodes
 
     # training ----------------------------------------------------------------------------
     def _population_trains(self, design_id: int) -> bool:
@@ -87,14 +90,22 @@ class Learner:
         earlier = {d for d in self.episode_design.values() if d != design_id}
         return len(earlier) >= self.schedule.population_training_after_designs
 
+    def _collects_only(self, episode_id: int) -> bool:
+        """A design's first episodes (the population policy's) only collect data, with no
+        updates, as in the official code (DESIGN.md §4)."""
+        return self.episode_rank[episode_id] < self.schedule.population_policy_episodes
+
     def train_round(self, episode_id: int, checkpoint: bool = True) -> dict[str, float]:
         """The schedule's updates for one stored episode, then (by default) a checkpoint."""
         design_id = self.episode_design[episode_id]
         if self.agent.design_id != design_id:
             self.replay.set_design(design_id, self.scaled_design(design_id))
             self.agent.activate_design(design_id)
-        n_ind = self.schedule.individual_updates_per_episode
-        n_pop = self.schedule.population_updates_per_episode if self._population_trains(design_id) else 0
+        if self._collects_only(episode_id):
+            n_ind = n_pop = 0
+        else:
+            n_ind = self.schedule.individual_updates_per_episode
+            n_pop = self.schedule.population_updates_per_episode if self._population_trains(design_id) else 0
         metrics = self.agent.train(self.replay, n_ind, n_pop)
         self.agent.episodes_trained += 1
         self.last_trained_episode = episode_id

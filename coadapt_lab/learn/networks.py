@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # CleanRL's bounds, reached through tanh
+FINAL_LAYER_SCALE = 0.01  # the actor's output layer starts this small (as PPO policies do)
 
 
 class StackedMLP(nn.Module):
@@ -56,6 +57,11 @@ class Actor(nn.Module):
         super().__init__()
         self.trunk = StackedMLP(n_in, 2 * n_act, n_hidden_layers, hidden_size, n_stack=1)
         self.n_act = n_act
+        # A new policy's mean action is ~0, the stand pose, whatever the observation: exploration
+        # starts from a body that stands, not from the random posture of an untrained network.
+        with torch.no_grad():
+            self.trunk.weights[-1].mul_(FINAL_LAYER_SCALE)
+            self.trunk.biases[-1].zero_()
 
     def _mean_log_std(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         mean, log_std = self.trunk(x)[0].float().split(self.n_act, dim=-1)

@@ -257,22 +257,32 @@ class DesignSearch:
         return self._finish(result, self._penalised(self.exact), details)
 
     def _exploit_by_simulation(self, details: dict[str, Any]) -> np.ndarray:
-        adapter = self._simulation()
-        objective = SimObjective(
-            adapter, self.learner.agent, self.space, self.project.config.task, seed=self.project.seed
-        )
-        settings = PSOSettings(
-            self.config.sim_particles,
-            self.config.sim_iterations,
-            self.config.pso_c1,
-            self.config.pso_c2,
-            self.config.pso_w,
-        )
-        result = self._optimise(self._penalised(objective), settings, self.options.optimizer)
-        details.update(strategy="sim", optimizer=self.options.optimizer, adapter=self.options.adapter)
-        return self._finish(
-            result, self._penalised(objective), details, n_rescored=2 * self.options.top_k + 2
-        )
+        from coadapt_lab.adapters.registry import open_adapter
+
+        config = self.project.config
+        adapter = open_adapter(self.options.adapter, config.project.robot, config.sim)
+        try:
+            if not adapter.spec.can_mount:
+                raise ProposalRefused(
+                    f"--strategy sim needs an adapter that mounts designs itself; {self.options.adapter} cannot"
+                )
+            objective = SimObjective(
+                adapter, self.learner.agent, self.space, config.task, seed=self.project.seed
+            )
+            settings = PSOSettings(
+                self.config.sim_particles,
+                self.config.sim_iterations,
+                self.config.pso_c1,
+                self.config.pso_c2,
+                self.config.pso_w,
+            )
+            result = self._optimise(self._penalised(objective), settings, self.options.optimizer)
+            details.update(strategy="sim", optimizer=self.options.optimizer, adapter=self.options.adapter)
+            return self._finish(
+                result, self._penalised(objective), details, n_rescored=2 * self.options.top_k + 2
+            )
+        finally:
+            adapter.close()
 
     def _pso_settings(self) -> PSOSettings:
         c = self.config
