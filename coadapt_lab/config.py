@@ -47,8 +47,12 @@ class ScheduleConfig:
     n_initial_designs: int = 5  # the original plus four random designs
     episodes_initial_design: int = 300
     episodes_per_design: int = 100  # after the initial designs (the paper used 200 for Daisy)
-    individual_updates_per_episode: int = 1000
-    population_updates_per_episode: int = 250
+    # One update per environment step, the official code's ratio (1000 + 250 updates for its
+    # 1000-step episodes). The paper's 1000 + 250 for Daisy's 200-step episodes is five updates a
+    # step: on the first few hundred transitions the actor chased the critic's errors and every
+    # evaluation fell (docs/task.md)
+    individual_updates_per_episode: int = 200
+    population_updates_per_episode: int = 50
     population_policy_episodes: int = 3  # first episodes of a new design act with the pop. policy
     population_training_after_designs: int = 3  # pop. nets train once this many designs came
     # before the current one (the official code's design_counter > 3), so the first exploitation

@@ -18,8 +18,10 @@ def test_paper_defaults_are_the_papers():
     config = make_config("daisy", 0, "paper")
     assert (config.sac.n_hidden_layers, config.sac.hidden_size, config.sac.batch_size) == (3, 200, 256)
     assert (config.sac.lr, config.sac.gamma, config.sac.tau, config.sac.alpha) == (3e-4, 0.99, 0.005, 0.01)
-    assert config.schedule.individual_updates_per_episode == 1000
-    assert config.schedule.population_updates_per_episode == 250
+    # one update per environment step, the official code's ratio (docs/task.md)
+    steps = config.sim.episode_steps
+    assert config.schedule.individual_updates_per_episode == steps
+    assert config.schedule.population_updates_per_episode == steps // 4
     assert (config.proposal.pso_particles, config.proposal.pso_iterations) == (700, 250)
     assert (config.proposal.pso_c1, config.proposal.pso_c2, config.proposal.pso_w) == (0.5, 0.3, 0.9)
 
