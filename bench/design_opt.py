@@ -7,6 +7,8 @@ scoring one particle at a time (700 separate forward passes per iteration), and 
 
 The one-at-a-time search is timed over a few iterations and scaled to 250 (it is linear in
 them). Target (issue 5): the full budget in at most 4 s, at least 10x the one-at-a-time way.
+Also the same search under the support check (issue 13: every leader must stand and hold a
+tripod), with how many designs it checked and the best design's torque margin.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from coadapt_lab.designs import DesignSpace
 from coadapt_lab.learn.sac import SAC, compute_dtype
 from coadapt_lab.propose.objective import QObjective
 from coadapt_lab.propose.pso import PSOSettings, pso_maximise
+from coadapt_lab.support import SupportOracle
 
 
 def score_one_design(sac: SAC, states: np.ndarray, scaled_design: np.ndarray) -> float:
@@ -54,6 +57,23 @@ def main() -> None:
         )
         if n_states != 32:
             continue
+        oracle = SupportOracle(space, "daisy", 0.05)
+        calls = []
+        started = time.perf_counter()
+        result = pso_maximise(
+            objective,
+            space.low,
+            space.high,
+            PSOSettings(),
+            np.random.default_rng(1),
+            feasible=lambda x: calls.append(1) or oracle.stands(x),
+        )
+        constrained = time.perf_counter() - started
+        check = oracle(result.best)
+        print(
+            f"32 start states, under the support check: {constrained:.2f} s, {len(calls)} leader checks "
+            f"({oracle.n_checked} computed), best stands: {check.stands}, margin {check.torque_margin:.2f}"
+        )
         settings = PSOSettings(n_iterations=args.reference_iterations)
         started = time.perf_counter()
         pso_maximise(

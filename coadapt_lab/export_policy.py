@@ -33,8 +33,8 @@ class DeployedPolicy(nn.Module):
         stand = torch.as_tensor(model.stand_pose, dtype=torch.float32)
         self.register_buffer("design", torch.as_tensor(scaled_design, dtype=torch.float32)[None])
         self.register_buffer("stand", stand)
-        self.register_buffer("up", torch.as_tensor(model.upper_limits, dtype=torch.float32) - stand)
-        self.register_buffer("down", stand - torch.as_tensor(model.lower_limits, dtype=torch.float32))
+        self.register_buffer("up", torch.as_tensor(model.action_high, dtype=torch.float32) - stand)
+        self.register_buffer("down", stand - torch.as_tensor(model.action_low, dtype=torch.float32))
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         x = torch.cat([observation, self.design.expand(observation.shape[0], -1)], dim=1)
@@ -107,7 +107,8 @@ def export_design_policy(project: Any, design_id: int | None, fmt: str, out: Pat
             "shape": ["batch", layout.n_act],
             "unit": "rad",
             "joints": model.joint_names,
-            "meaning": "position targets; the network's action 0 is the stand pose, +-1 each joint limit",
+            "meaning": "position targets; the network's action 0 is the stand pose, +-1 the ends of "
+            "each joint's working range (docs/task.md)",
         },
         "control_hz": config.sim.control_hz,
     }

@@ -138,6 +138,11 @@ class SupportOracle:
                 self._failed.append(self.space.to_unit(np.asarray(vector, float)))
         return self._seen[key]
 
+    @property
+    def n_checked(self) -> int:
+        """Designs checked so far (a design near a failed one is refused without a check)."""
+        return len(self._seen)
+
     def stands(self, vector: np.ndarray) -> bool:
         if self._failed:
             scaled = self.space.to_unit(np.asarray(vector, float))

@@ -136,7 +136,7 @@ def test_train_catches_up_on_stored_episodes(tmp_path):
     with open_project(tmp_path / "lab") as project:
         design_id = start_design(project, project.design_space.original().as_dict(), "initial")
         rng = np.random.default_rng(0)
-        for _ in range(2):
+        for _ in range(4):
             project.store.add_episode(
                 design_id,
                 Episode(
@@ -152,8 +152,10 @@ def test_train_catches_up_on_stored_episodes(tmp_path):
     report = json.loads(result.stdout)
     from coadapt_lab.config import make_config
 
-    per_episode = make_config("daisy", 0, "quick").schedule.individual_updates_per_episode
-    assert report["rounds"] == 2 and report["individual_updates"] == 2 * per_episode + 3
+    schedule = make_config("daisy", 0, "quick").schedule
+    trained = 4 - schedule.population_policy_episodes  # the population policy's only collect data
+    expected = trained * schedule.individual_updates_per_episode + 3
+    assert report["rounds"] == 4 and report["individual_updates"] == expected
     again = json.loads(run_cli("train", "--json", "-p", str(tmp_path / "lab")).stdout)
     assert again["rounds"] == 0
 

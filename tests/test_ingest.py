@@ -73,6 +73,7 @@ def episode_arrays(rng, n_steps=15):
     poses = np.zeros((n_steps + 1, 7), np.float32)
     poses[:, 6] = 1.0
     poses[:, 0] = np.linspace(0, 0.3, n_steps + 1)  # walks 0.3 m along +x, its heading
+    poses[:, 2] = 0.24  # with the chassis up at its standing height
     return Episode(
         observations=rng.normal(size=(n_steps + 1, 43)).astype(np.float32),
         actions=rng.uniform(-1, 1, (n_steps, 18)).astype(np.float32),

@@ -88,6 +88,7 @@ def learning_project(project):
         schedule__population_updates_per_episode=40,
         schedule__episodes_initial_design=2,
         schedule__episodes_per_design=2,
+        schedule__population_policy_episodes=0,  # the synthetic episodes are all trained on
         proposal__pso_particles=120,
         proposal__pso_iterations=40,
         proposal__min_episodes_to_exploit=10,
