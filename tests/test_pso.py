@@ -71,6 +71,7 @@ def test_with_a_feasibility_check_the_best_is_the_best_feasible_design_and_only_
         shifted_sphere, LOW, HIGH, PSOSettings(100, 150), np.random.default_rng(1), None, feasible
     )
     assert result.best[8] <= 1.0
+    assert any(np.array_equal(result.best, c) for c in checked), "the best was never checked"
     expected = np.where(np.arange(9) == 8, 1.0, SHIFT)  # SHIFT projected onto the feasible side
     assert np.max(np.abs(result.best - expected)) < tolerance
     assert len(checked) < 100 * 150 / 3  # the check ran for would-be leaders, not every particle

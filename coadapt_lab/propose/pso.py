@@ -77,20 +77,24 @@ def pso_maximise(
     n, d = settings.n_particles, len(low)
     x = rng.uniform(low, high, (n, d))
     v = rng.uniform(-span, span, (n, d)) * 0.1
-    values = discard_infeasible_leaders(x, objective(x), -np.inf, feasible)
+    # the swarm's best is kept apart from the particles' own bests, which are never checked
+    values = discard_infeasible_leaders(x, objective(x), -np.inf, feasible, max_failures=None)
     own_best, own_value = x.copy(), values.copy()
-    g = int(np.argmax(own_value))
+    g = int(np.argmax(values))
+    best, best_value = x[g].copy(), float(values[g])
     history = []
     for iteration in range(settings.n_iterations):
         r1, r2 = rng.random((n, d)), rng.random((n, d))
-        v = settings.w * v + settings.c1 * r1 * (own_best - x) + settings.c2 * r2 * (own_best[g] - x)
+        v = settings.w * v + settings.c1 * r1 * (own_best - x) + settings.c2 * r2 * (best - x)
         v = np.clip(v, -span, span)
         x = np.clip(x + v, low, high)
-        values = discard_infeasible_leaders(x, objective(x), own_value[g], feasible)
+        values = discard_infeasible_leaders(x, objective(x), best_value, feasible)
         improved = values > own_value
         own_best[improved], own_value[improved] = x[improved], values[improved]
-        g = int(np.argmax(own_value))
-        history.append(float(own_value[g]))
+        g = int(np.argmax(values))
+        if values[g] > best_value:  # the best candidate above the old best passed the check
+            best, best_value = x[g].copy(), float(values[g])
+        history.append(best_value)
         if progress:
             progress(iteration + 1, settings.n_iterations)
-    return SearchResult(own_best[g].copy(), float(own_value[g]), history, own_best, own_value)
+    return SearchResult(best, best_value, history, own_best, own_value)
