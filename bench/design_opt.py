@@ -37,6 +37,27 @@ def score_one_design(sac: SAC, states: np.ndarray, scaled_design: np.ndarray) ->
     return float(q.mean())
 
 
+def constrained_search(objective: QObjective, space: DesignSpace) -> None:
+    """The same search when every would-be leader must pass the support check."""
+    oracle = SupportOracle(space, "daisy", 0.05)
+    calls = []
+
+    def stands(x: np.ndarray) -> bool:
+        calls.append(1)
+        return oracle.stands(x)
+
+    started = time.perf_counter()
+    result = pso_maximise(
+        objective, space.low, space.high, PSOSettings(), np.random.default_rng(1), None, stands
+    )
+    constrained = time.perf_counter() - started
+    check = oracle(result.best)
+    print(
+        f"32 start states, under the support check: {constrained:.2f} s, {len(calls)} leader checks "
+        f"({oracle.n_checked} computed), best stands: {check.stands}, margin {check.torque_margin:.2f}"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--reference-iterations", type=int, default=5)
@@ -57,23 +78,7 @@ def main() -> None:
         )
         if n_states != 32:
             continue
-        oracle = SupportOracle(space, "daisy", 0.05)
-        calls = []
-        started = time.perf_counter()
-        result = pso_maximise(
-            objective,
-            space.low,
-            space.high,
-            PSOSettings(),
-            np.random.default_rng(1),
-            feasible=lambda x: calls.append(1) or oracle.stands(x),
-        )
-        constrained = time.perf_counter() - started
-        check = oracle(result.best)
-        print(
-            f"32 start states, under the support check: {constrained:.2f} s, {len(calls)} leader checks "
-            f"({oracle.n_checked} computed), best stands: {check.stands}, margin {check.torque_margin:.2f}"
-        )
+        constrained_search(objective, space)
         settings = PSOSettings(n_iterations=args.reference_iterations)
         started = time.perf_counter()
         pso_maximise(
