@@ -97,14 +97,14 @@ def check_support(design: Design, robot: str, min_clearance: float) -> SupportCh
     model = RobotModel(design, robot)
     half_height = 0.5 * model.chassis_size[2]
     worst, clearance, why = 0.0, np.inf, ""
-    for phase, legs in (("standing", tuple(range(len(model.leg_specs)))), ("tripod", TRIPOD_A)):
+    for phase, legs in (("standing", tuple(range(len(model.leg_specs)))), ("holding a tripod", TRIPOD_A)):
         loads, height, tips = _support_loads(model, legs)
         worst = max(worst, float(loads.max()))
         clearance = min(clearance, height - half_height)
         if why:
             continue
         if tips:
-            why = f"holding a tripod, {tips}"
+            why = f"{phase}, {tips}"
         elif loads.max() > 1.0:
             joint = model.joint_names[int(loads.argmax())]
             why = f"{joint} needs {loads.max():.0%} of its torque limit {phase}"

@@ -197,3 +197,16 @@ def test_status_names_the_best_evaluation_with_its_distance_and_marks_a_design_t
     first, second = status["designs"]
     assert first["best_evaluation"]["fell"] and not second["best_evaluation"]["fell"]
     assert second["best_evaluation"]["forward_m"] == pytest.approx(1.1, rel=1e-5)
+
+
+def test_design_add_records_a_body_that_cannot_carry_itself_but_warns(tmp_path):
+    run_cli("init", str(tmp_path / "lab"), "--preset", "quick")
+    lengths = [
+        f"--param={pair}_{part}=0.5" for pair in ("front", "middle", "rear") for part in ("upper", "lower")
+    ]
+    result = run_cli("design", "add", *lengths, "-p", str(tmp_path / "lab"))
+    assert result.returncode == 0, result.stderr
+    assert "recorded (manual)" in result.stdout
+    assert "warning: design-0001 cannot carry itself" in result.stderr and "torque limit" in result.stderr
+    stock = run_cli("design", "add", "--param=front_upper=0.3", "-p", str(tmp_path / "lab"))
+    assert stock.returncode == 0 and "warning" not in stock.stderr
