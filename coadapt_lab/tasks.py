@@ -63,7 +63,9 @@ class WalkForward:
     penalise_tilt: bool = False  # true: the paper's whole rotation; false: the change of heading only
     clip_backward_progress: bool = False  # true: the paper's max(Δy, 0)
     progress_only_upright: bool = True  # false: the paper's progress on every step
-    fall_height: float = 0.08  # m: a chassis centre this low has the chassis (0.08 m tall) down
+    # m: a chassis centre this low has the 0.08 m tall chassis's underside within 40 mm of the
+    # ground (it touches at 0.04 m): down, or nearly, counted as a fall
+    fall_height: float = 0.08
     flip_up_z: float = 0.3  # the body counts as flipped when its up axis' z falls below this
 
     def rewards(self, base_poses: np.ndarray) -> np.ndarray:
