@@ -201,7 +201,8 @@ class DesignSearch:
         raise ProposalRefused(f"no random initial design that stands in {MAX_REDRAWS} draws")
 
     def _support_report(self, vector: np.ndarray) -> dict[str, Any] | None:
-        """The proposal's support check for the JSON; a design that fails it is never returned."""
+        """The proposal's support check for the JSON; a design that fails it is never returned,
+        except the original design: it is the robot the lab has, whatever the model says."""
         support = self.support
         if support is None:
             return None
