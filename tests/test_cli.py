@@ -210,3 +210,14 @@ def test_design_add_records_a_body_that_cannot_carry_itself_but_warns(tmp_path):
     assert "warning: design-0001 cannot carry itself" in result.stderr and "torque limit" in result.stderr
     stock = run_cli("design", "add", "--param=front_upper=0.3", "-p", str(tmp_path / "lab"))
     assert stock.returncode == 0 and "warning" not in stock.stderr
+
+
+def test_next_design_refuses_in_one_line_a_body_that_cannot_carry_itself_and_writes_nothing(tmp_path):
+    run_cli("init", str(tmp_path / "lab"), "--preset", "quick")
+    before = snapshot(tmp_path / "lab")
+    lengths = [
+        f"--fix={pair}_{part}=0.5" for pair in ("front", "middle", "rear") for part in ("upper", "lower")
+    ]
+    result = run_cli("next-design", *lengths, "-p", str(tmp_path / "lab"))
+    assert_user_error(result, "cannot carry itself", "torque limit")
+    assert snapshot(tmp_path / "lab") == before
