@@ -64,10 +64,12 @@ def main() -> None:
             learner = Learner.open(project)
             schedule = project.config.schedule
             pending = learner.untrained_episodes()
-            learner.train_round(pending[0])  # first round: the population does not train yet
+            n_collect = schedule.population_policy_episodes  # a design's first rounds only collect data
+            for episode_id in pending[: n_collect + 1]:  # ... and the population does not train yet
+                learner.train_round(episode_id)
             learner.schedule = replace(schedule, population_training_after_designs=0)
             started = time.perf_counter()
-            learner.train_round(pending[1])
+            learner.train_round(pending[n_collect + 1])
             seconds = time.perf_counter() - started
             print(
                 f"training per episode, paper schedule ({schedule.individual_updates_per_episode} individual + "

@@ -200,24 +200,19 @@ def start_design(project: Project, params: dict[str, float], origin: str, **fiel
 def best_evaluation_report(store: Store, control_hz: float) -> dict[int, dict[str, Any]]:
     """design id -> its headline: the best deterministic evaluation (never a training return),
     with forward distance, heading change and return, and how many evaluations fell."""
-    best = store.best_evaluations()
-    falls: dict[int, list[bool]] = {}
-    for e in store.episode_summaries():
-        if e.purpose == "eval":
-            falls.setdefault(e.design_id, []).append(bool(e.walk and e.walk.fell))
     report = {}
-    for design_id, e in best.items():
-        walk = e.walk
+    for design_id, found in store.evaluations().items():
+        e = max(found, key=lambda e: e.evaluation_rank)
         report[design_id] = {
             "episode_id": e.id,
             "return": e.episode_return,
-            "forward_m": None if walk is None else walk.forward_m,
-            "heading_change_rad": None if walk is None else walk.heading_change_rad,
+            "forward_m": None if e.walk is None else e.walk.forward_m,
+            "heading_change_rad": None if e.walk is None else e.walk.heading_change_rad,
             "duration_s": round(e.n_steps / control_hz, 3),
             "n_steps": e.n_steps,
-            "fell": bool(walk and walk.fell),
-            "evaluations": len(falls[design_id]),
-            "evaluations_fell": sum(falls[design_id]),
+            "fell": e.fell,
+            "evaluations": len(found),
+            "evaluations_fell": sum(f.fell for f in found),
         }
     return report
 

@@ -163,6 +163,15 @@ class EpisodeSummary:
     truncated: bool
     walk: WalkSummary | None  # None for an episode without base poses
 
+    @property
+    def fell(self) -> bool:
+        return bool(self.walk and self.walk.fell)
+
+    @property
+    def evaluation_rank(self) -> tuple[bool, float]:
+        """How evaluations compare: one that stayed up beats one that fell, then the higher return."""
+        return (not self.fell, self.episode_return)
+
 
 def _design_row(row: dict[str, Any]) -> DesignRow:
     return DesignRow(
@@ -311,18 +320,18 @@ class Store:
             for r in self.db.query(sql, args)
         ]
 
-    def best_evaluations(self) -> dict[int, EpisodeSummary]:
-        """design id -> its best deterministic evaluation: the highest return among those that
-        did not fall, else (every one fell) the highest return."""
-        best: dict[int, EpisodeSummary] = {}
+    def evaluations(self) -> dict[int, list[EpisodeSummary]]:
+        """design id -> its deterministic evaluation episodes, in id order."""
+        found: dict[int, list[EpisodeSummary]] = {}
         for e in self.episode_summaries():
-            if e.purpose != "eval":
-                continue
-            held = best.get(e.design_id)
-            rank = (not (e.walk and e.walk.fell), e.episode_return)
-            if held is None or rank > (not (held.walk and held.walk.fell), held.episode_return):
-                best[e.design_id] = e
-        return best
+            if e.purpose == "eval":
+                found.setdefault(e.design_id, []).append(e)
+        return found
+
+    def best_evaluations(self) -> dict[int, EpisodeSummary]:
+        """design id -> its best evaluation: the highest return among those that did not fall,
+        else (every one fell) the highest return."""
+        return {d: max(found, key=lambda e: e.evaluation_rank) for d, found in self.evaluations().items()}
 
     def episode(self, episode_id: int) -> Episode:
         return self.episode_with_design(episode_id)[1]

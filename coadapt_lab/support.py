@@ -54,10 +54,11 @@ def _triple(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
     )
 
 
-def _support_loads(model: RobotModel, legs: tuple[int, ...]) -> tuple[np.ndarray, float, str]:
+def _support_loads(
+    model: RobotModel, actuators: PositionActuators, legs: tuple[int, ...]
+) -> tuple[np.ndarray, float, str]:
     """(per-joint load as a share of its limit, chassis height, "" or why it tips) for the
     robot standing on `legs`, in the pose its controllers sag to."""
-    actuators = PositionActuators.of(model)
     weight = model.total_mass * GRAVITY
     pose = model.stand_pose.copy()
     loads = np.zeros(model.n_joints)
@@ -95,10 +96,11 @@ def _support_loads(model: RobotModel, legs: tuple[int, ...]) -> tuple[np.ndarray
 def check_support(design: Design, robot: str, min_clearance: float) -> SupportCheck:
     """Standing on six legs and holding a tripod, quasi-statically (module docstring)."""
     model = RobotModel(design, robot)
+    actuators = PositionActuators.of(model)
     half_height = 0.5 * model.chassis_size[2]
     worst, clearance, why = 0.0, np.inf, ""
     for phase, legs in (("standing", tuple(range(len(model.leg_specs)))), ("holding a tripod", TRIPOD_A)):
-        loads, height, tips = _support_loads(model, legs)
+        loads, height, tips = _support_loads(model, actuators, legs)
         worst = max(worst, float(loads.max()))
         clearance = min(clearance, height - half_height)
         if why:

@@ -48,10 +48,24 @@ class WalkSummary(NamedTuple):
     fell: bool  # the chassis came down to `fall_height` or the body flipped at some step
 
 
-def heading_angle(quaternion: np.ndarray) -> float:
-    """Heading (rad) of the body's +x axis in the ground plane, from +x of the world."""
-    direction = heading(quaternion)
-    return float(np.arctan2(direction[1], direction[0]))
+def heading_angles(quaternions: np.ndarray) -> np.ndarray:
+    """Heading (rad) of the body's +x axis in the ground plane, from +x of the world, for
+    (..., 4) quaternions (x, y, z, w): atan2 of the rotation matrix's first column."""
+    q = np.asarray(quaternions, dtype=np.float64)
+    x, y, z, w = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
+    return np.arctan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
+
+
+def up_z(quaternions: np.ndarray) -> np.ndarray:
+    """z of the body's up axis in the world for (..., 4) quaternions: 1 upright, -1 upside down."""
+    q = np.asarray(quaternions, dtype=np.float64)
+    x, y, _, _ = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
+    return 1 - 2 * (x * x + y * y)
+
+
+def wrap_angle(angle: np.ndarray) -> np.ndarray:
+    """Angles (rad) wrapped into [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)
@@ -80,21 +94,19 @@ class WalkForward:
         if self.penalise_tilt:
             turn = quaternion_angle(poses[0, 3:7], poses[1:, 3:7])
         else:
-            start = heading_angle(poses[0, 3:7])
-            turn = np.abs([(heading_angle(q) - start + np.pi) % (2 * np.pi) - np.pi for q in poses[1:, 3:7]])
+            turn = np.abs(wrap_angle(heading_angles(poses[1:, 3:7]) - heading_angles(poses[0, 3:7])))
         return (progress / self.step_scale - self.turn_penalty * turn).astype(np.float32)
 
     def flipped(self, base_pose: np.ndarray) -> bool:
-        return bool(quat_to_matrix(base_pose[3:7])[2, 2] < self.flip_up_z)
+        return bool(up_z(base_pose[3:7]) < self.flip_up_z)
 
     def summary(self, base_poses: np.ndarray) -> WalkSummary:
         """The walk figures of one trial from its (T+1, 7) base poses."""
         poses = np.asarray(base_poses, dtype=np.float64)
         forward = float((poses[-1, :3] - poses[0, :3]) @ heading(poses[0, 3:7]))
-        turn = heading_angle(poses[-1, 3:7]) - heading_angle(poses[0, 3:7])
-        turn = (turn + np.pi) % (2 * np.pi) - np.pi
+        turn = wrap_angle(heading_angles(poses[-1, 3:7]) - heading_angles(poses[0, 3:7]))
         heights = poses[:, 2]
-        flipped = any(self.flipped(pose) for pose in poses)
+        flipped = bool(np.any(up_z(poses[:, 3:7]) < self.flip_up_z))
         return WalkSummary(
             forward_m=forward,
             heading_change_rad=float(turn),
