@@ -732,6 +732,13 @@ def main() -> None:
     import logging
 
     logging.basicConfig(format="warning: %(message)s", level=logging.WARNING, stream=sys.stderr)
+    # the learner says when it compiles its update (seconds, once per machine or process)
+    compile_log = logging.getLogger("coadapt_lab.compile")
+    compile_log.setLevel(logging.INFO)
+    compile_log.propagate = False
+    note = logging.StreamHandler(sys.stderr)
+    note.setFormatter(logging.Formatter("%(message)s"))
+    compile_log.addHandler(note)
     try:
         app()
     except LabError as exc:

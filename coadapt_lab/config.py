@@ -40,6 +40,9 @@ class SACConfig:
     auto_alpha: bool = True
     grad_clip: float = 1.0  # each gradient element is clamped to +-this (the official code)
     matmul_precision: str = "auto"  # auto (bf16 where the CPU has AMX) | float32 | bfloat16
+    # the update as one torch.compile graph (learn/compiled.py): on | off | auto (timed once per
+    # machine and network size, the answer cached in ~/.cache/coadapt-lab)
+    compile: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -146,6 +149,7 @@ _QUICK_OVERRIDES: dict[str, dict[str, Any]] = {
         min_episodes_to_exploit=8, pso_particles=200, pso_iterations=50, sim_particles=6, sim_iterations=3
     ),
     "sim": dict(episode_steps=100),
+    "sac": dict(compile="off"),  # a demo's few thousand updates do not repay a compile
 }
 
 
@@ -297,6 +301,8 @@ def _check_values(config: Config, path: Path, text: str) -> None:
         fail("project", "preset", " or ".join(PRESETS))
     if config.sac.matmul_precision not in ("auto", "float32", "bfloat16"):
         fail("sac", "matmul_precision", "auto, float32 or bfloat16")
+    if config.sac.compile not in ("auto", "on", "off"):
+        fail("sac", "compile", "auto, on or off")
     for f in fields(SACConfig):
         if f.type in ("int", "float") and getattr(config.sac, f.name) <= 0:
             fail("sac", f.name, "a positive number")

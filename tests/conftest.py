@@ -9,6 +9,12 @@ from coadapt_lab.designs import DesignSpace
 from coadapt_lab.project import init_project
 
 
+@pytest.fixture(scope="session", autouse=True)
+def private_cache(tmp_path_factory):
+    """sac.compile = auto records its per-machine choice under $XDG_CACHE_HOME: not the user's."""
+    os.environ["XDG_CACHE_HOME"] = str(tmp_path_factory.mktemp("cache"))
+
+
 @pytest.fixture(scope="session")
 def space() -> DesignSpace:
     return DesignSpace.for_robot("daisy")

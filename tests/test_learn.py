@@ -16,14 +16,17 @@ from coadapt_lab.learn.sac import SAC
 from coadapt_lab.project import open_project, start_design
 
 PENDULUM_TARGET = -400.0  # mean return of the last 5 episodes; a random policy gets about -1300
-SMALL_SAC = SACConfig(n_hidden_layers=2, hidden_size=64, batch_size=128, lr=1e-3, alpha=0.05, auto_alpha=True)
+SMALL_SAC = SACConfig(
+    n_hidden_layers=2, hidden_size=64, batch_size=128, lr=1e-3, alpha=0.05, auto_alpha=True, compile="off"
+)
 
 
+@pytest.mark.parametrize("compile_update", ["off", "on"])
 @pytest.mark.parametrize("precision", ["float32", "bfloat16"])
-def test_sac_learns_pendulum_within_a_small_budget(precision):
+def test_sac_learns_pendulum_within_a_small_budget(precision, compile_update):
     torch.manual_seed(0)
     generator = torch.Generator().manual_seed(0)
-    sac = SAC(3, 1, replace(SMALL_SAC, matmul_precision=precision), generator)
+    sac = SAC(3, 1, replace(SMALL_SAC, matmul_precision=precision, compile=compile_update), generator)
     replay = ReplayData(3, 1, {0: np.zeros(0, np.float32)})
     env = gym.make("Pendulum-v1")
     rng = np.random.default_rng(0)
@@ -69,7 +72,7 @@ def synthetic_episode(rng, design, n_steps=10, n_obs=4, n_act=2):
 def test_the_population_critic_ranks_designs_by_their_known_value():
     rng = np.random.default_rng(0)
     designs = {i: rng.uniform(-1, 1, 2).astype(np.float32) for i in range(1, 9)}
-    sac = SACConfig(n_hidden_layers=2, hidden_size=64, batch_size=128, lr=1e-3, gamma=0.9)
+    sac = SACConfig(n_hidden_layers=2, hidden_size=64, batch_size=128, lr=1e-3, gamma=0.9, compile="off")
     agent = CoadaptationAgent(4, 2, 2, sac, ScheduleConfig(), seed=0)
     replay = ReplayData(4, 2, designs)
     for design_id, design in designs.items():

@@ -50,6 +50,34 @@ class StackedMLP(nn.Module):
         return h
 
 
+class SquashedGaussian:
+    """One reparameterised draw a = tanh(mean + std * noise) and its log-probability, keeping the
+    intermediate values the hand-derived actor gradient (learn/fused_update.py) needs."""
+
+    def __init__(self, mean: torch.Tensor, raw_log_std: torch.Tensor, noise: torch.Tensor):
+        self.noise = noise
+        self.tanh_raw_log_std = torch.tanh(raw_log_std)
+        log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (self.tanh_raw_log_std + 1)
+        self.std = log_std.exp()
+        pre_tanh = mean + self.std * noise
+        self.action = torch.tanh(pre_tanh)
+        log_prob = (-0.5 * noise.pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1, keepdim=True)
+        # tanh change of variables, in the numerically stable form of SB3/TF-Agents
+        self.log_prob = log_prob - (2 * (math.log(2) - pre_tanh - nn.functional.softplus(-2 * pre_tanh))).sum(
+            -1, keepdim=True
+        )
+
+    def backward(self, grad_action: torch.Tensor, grad_log_prob: torch.Tensor) -> torch.Tensor:
+        """d loss / d (mean, raw log-std), (B, 2A), from d loss / d action (B, A) and
+        d loss / d log_prob (B, 1). d log_prob / d pre_tanh = 2 tanh(pre_tanh) = 2 a, and
+        d log_prob / d log_std = -1 at fixed noise."""
+        a = self.action
+        grad_pre_tanh = grad_action * (1 - a * a) + grad_log_prob * 2 * a
+        grad_log_std = grad_pre_tanh * self.std * self.noise - grad_log_prob
+        grad_raw = grad_log_std * (0.5 * (LOG_STD_MAX - LOG_STD_MIN)) * (1 - self.tanh_raw_log_std.pow(2))
+        return torch.cat([grad_pre_tanh, grad_raw], dim=-1)
+
+
 class Actor(nn.Module):
     """pi(a | s, xi): a tanh-squashed Gaussian; actions in [-1, 1]."""
 
@@ -63,29 +91,22 @@ class Actor(nn.Module):
             self.trunk.weights[-1].mul_(FINAL_LAYER_SCALE)
             self.trunk.biases[-1].zero_()
 
-    def _mean_log_std(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        mean, log_std = self.trunk(x)[0].float().split(self.n_act, dim=-1)
-        log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(log_std) + 1)
-        return mean, log_std
+    def head(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, raw log-std) of pi(.|x), each (B, A), before the log-std is bounded."""
+        mean, raw_log_std = self.trunk(x)[0].float().split(self.n_act, dim=-1)
+        return mean, raw_log_std
 
     def sample(
         self, x: torch.Tensor, generator: torch.Generator | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """(action (B, A), log_prob (B, 1)) with the reparameterisation trick."""
-        mean, log_std = self._mean_log_std(x)
-        std = log_std.exp()
+        mean, raw_log_std = self.head(x)
         noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
-        pre_tanh = mean + std * noise
-        action = torch.tanh(pre_tanh)
-        log_prob = (-0.5 * noise.pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1, keepdim=True)
-        # tanh change of variables, in the numerically stable form of SB3/TF-Agents
-        log_prob -= (2 * (math.log(2) - pre_tanh - nn.functional.softplus(-2 * pre_tanh))).sum(
-            -1, keepdim=True
-        )
-        return action, log_prob
+        drawn = SquashedGaussian(mean, raw_log_std, noise)
+        return drawn.action, drawn.log_prob
 
     def deterministic(self, x: torch.Tensor) -> torch.Tensor:
-        mean, _ = self._mean_log_std(x)
+        mean, _ = self.head(x)
         return torch.tanh(mean)
 
 

@@ -12,6 +12,8 @@ from typing import Any
 import torch
 
 from coadapt_lab.config import SACConfig
+from coadapt_lab.learn import compiled
+from coadapt_lab.learn.fused_update import AdamState, Layers, UpdateConstants, UpdateTensors
 from coadapt_lab.learn.networks import Actor, twin_critic
 
 
@@ -61,10 +63,15 @@ class Batch:
 
 
 class SAC:
-    """Actor, twin critics with Polyak-averaged targets, and the entropy temperature alpha."""
+    """Actor, twin critics with Polyak-averaged targets, and the entropy temperature alpha.
+
+    Two update paths compute the same thing: `autograd_update` (the reference, in the order of the
+    maths) and the compiled one (learn/fused_update.py under torch.compile), chosen by
+    `sac.compile` at the first update."""
 
     def __init__(self, n_in: int, n_act: int, config: SACConfig, generator: torch.Generator):
         self.config = config
+        self.n_in, self.n_act = n_in, n_act
         self.generator = generator
         self.actor = Actor(n_in, n_act, config.n_hidden_layers, config.hidden_size)
         self.qf = twin_critic(n_in + n_act, config.n_hidden_layers, config.hidden_size)
@@ -76,22 +83,54 @@ class SAC:
         self._new_optimizers()
         self.dtype = compute_dtype(config.matmul_precision)
         self.n_updates = 0
+        self._compiled: bool | None = None  # resolved from config.compile at the first update
 
     def _new_optimizers(self) -> None:
         lr = self.config.lr
         self.actor_optimizer = _adam(self.actor.parameters(), lr)
         self.q_optimizer = _adam(self.qf.parameters(), lr)
         self.alpha_optimizer = _adam([self.log_alpha], lr)
+        self._tensors: UpdateTensors | None = None  # the compiled path's view of the state
 
     @property
     def alpha(self) -> torch.Tensor:
         return self.log_alpha.detach().exp()
 
     def update(self, batch: Batch) -> dict[str, float]:
+        if self._compiled is None:
+            self._compiled = compiled.use_compiled(self, batch)
+        if self._compiled:
+            return self.compiled_update(batch)
         with matmul_autocast(self.dtype):
-            return self._update(batch)
+            return self.autograd_update(batch)
 
-    def _update(self, batch: Batch) -> dict[str, float]:
+    def compiled_update(self, batch: Batch) -> dict[str, float]:
+        """The update as one compiled graph; the noise is drawn here, in the reference's order."""
+        if self._tensors is None:
+            self._tensors = UpdateTensors(
+                Layers.of(self.actor.trunk),
+                Layers.of(self.qf),
+                Layers.of(self.qf_target),
+                self.log_alpha.detach(),
+                AdamState.of(self.actor_optimizer),
+                AdamState.of(self.q_optimizer),
+                AdamState.of(self.alpha_optimizer),
+            )
+        cfg = self.config
+        constants = UpdateConstants(
+            cfg.gamma, cfg.tau, cfg.grad_clip, self.target_entropy, cfg.auto_alpha, self.dtype
+        )
+        shape = batch.actions.shape
+        noise_next = torch.randn(shape, generator=self.generator)
+        noise = torch.randn(shape, generator=self.generator)
+        qf_loss, actor_loss, alpha = compiled.compiled_sac_update()(
+            self._tensors, constants, batch.obs, batch.actions, batch.rewards, batch.next_obs,
+            batch.dones, noise_next, noise,
+        ).tolist()  # fmt: skip
+        self.n_updates += 1
+        return {"qf_loss": qf_loss, "actor_loss": actor_loss, "alpha": alpha}
+
+    def autograd_update(self, batch: Batch) -> dict[str, float]:
         cfg = self.config
         alpha = self.alpha
         # 1. target: r + gamma * (1 - done) * (min_i Q_target_i(s', a') - alpha * log pi(a'|s'))
@@ -161,4 +200,5 @@ class SAC:
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
         self.q_optimizer.load_state_dict(state["q_optimizer"])
         self.alpha_optimizer.load_state_dict(state["alpha_optimizer"])
+        self._tensors = None  # the optimisers' state tensors were replaced
         self.n_updates = int(state["n_updates"])

@@ -1,0 +1,112 @@
+"""The compiled SAC update (learn/fused_update.py under torch.compile) against the autograd one.
+
+Compiling costs ~15 s per network size on a cold cache, so these tests share one small size."""
+
+import copy
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from coadapt_lab.config import SACConfig
+from coadapt_lab.learn import compiled
+from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
+from coadapt_lab.learn.sac import SAC
+
+N_OBS, N_ACT = 6, 3
+SMALL = SACConfig(n_hidden_layers=2, hidden_size=64, batch_size=64, compile="off")
+
+
+def filled_replay(seed: int = 0) -> ReplayData:
+    """Transitions of a smooth task (reward = -|obs|^2 - |a|^2 / 10) so the critic can fit it."""
+    rng = np.random.default_rng(seed)
+    replay = ReplayData(N_OBS, N_ACT, {1: np.zeros(0, np.float32)})
+    for _ in range(20):
+        obs = np.cumsum(rng.normal(0, 0.1, (51, N_OBS)), axis=0).astype(np.float32)
+        actions = rng.uniform(-1, 1, (50, N_ACT)).astype(np.float32)
+        rewards = (-(obs[:-1] ** 2).sum(1) - (actions**2).sum(1) / 10).astype(np.float32)
+        replay.add(EpisodeArrays(1, obs, actions, rewards, False))
+    return replay
+
+
+def learner(config: SACConfig, seed: int = 0) -> SAC:
+    torch.manual_seed(seed)
+    return SAC(N_OBS, N_ACT, config, torch.Generator().manual_seed(seed))
+
+
+def parameters(sac: SAC) -> torch.Tensor:
+    return torch.cat(
+        [
+            p.detach().flatten()
+            for p in [
+                *sac.actor.parameters(),
+                *sac.qf.parameters(),
+                *sac.qf_target.parameters(),
+                sac.log_alpha,
+            ]
+        ]
+    )
+
+
+@pytest.mark.parametrize("precision,tolerance", [("float32", 2e-6), ("bfloat16", 2e-3)])
+# fp32: the paths differ only in rounding (measured 5e-7). bf16: Adam turns a rounding difference
+# in a near-zero gradient element into up to a step of lr = 3e-4 (measured 6e-4).
+def test_each_of_1000_compiled_updates_matches_the_autograd_update_from_the_same_state(precision, tolerance):
+    replay = filled_replay()
+    rng = np.random.default_rng(1)
+    reference = learner(replace(SMALL, matmul_precision=precision))
+    candidate = learner(replace(SMALL, matmul_precision=precision, compile="on"))
+    worst = 0.0
+    for step in range(1000):
+        batch = replay.batch(rng.integers(0, replay.n_transitions, SMALL.batch_size))
+        candidate.load_state_dict(copy.deepcopy(reference.state_dict()))
+        candidate.generator.set_state(reference.generator.get_state())
+        expected = reference.update(batch)
+        got = candidate.update(batch)
+        worst = max(worst, float((parameters(candidate) - parameters(reference)).abs().max()))
+        assert got == pytest.approx(expected, rel=1e-3, abs=1e-5), step
+    assert candidate._compiled and not reference._compiled
+    assert worst < tolerance, worst
+
+
+def test_resuming_the_compiled_path_from_a_checkpoint_is_bitwise_exact():
+    replay = filled_replay()
+    config = replace(SMALL, compile="on")
+    batches = [
+        replay.batch(np.random.default_rng(i).integers(0, replay.n_transitions, 64)) for i in range(40)
+    ]
+    straight = learner(config)
+    for batch in batches[:20]:
+        straight.update(batch)
+    saved = copy.deepcopy(straight.state_dict())
+    generator_state = straight.generator.get_state()
+    for batch in batches[20:]:
+        straight.update(batch)
+    resumed = learner(config, seed=5)
+    resumed.load_state_dict(saved)
+    resumed.generator.set_state(generator_state)
+    for batch in batches[20:]:
+        resumed.update(batch)
+    assert torch.equal(parameters(resumed), parameters(straight))
+
+
+def test_auto_uses_the_recorded_choice_of_this_machine_and_records_one_when_there_is_none(
+    tmp_path, monkeypatch
+):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    replay = filled_replay()
+    batch = replay.batch(np.arange(64))
+    sac = learner(replace(SMALL, compile="auto"))
+    key = compiled.machine_key(sac)
+    record = tmp_path / "coadapt-lab" / "sac-compile.json"
+    record.parent.mkdir()
+    record.write_text(json.dumps({key: {"compiled": False}}))
+    assert compiled.use_compiled(sac, batch) is False  # read, not measured
+    record.unlink()
+    chosen = compiled.use_compiled(sac, batch)
+    measured = json.loads(record.read_text())[key]
+    assert chosen == measured["compiled"]
+    assert measured["eager_updates_per_s"] > 0 and measured["compiled_updates_per_s"] > 0
+    assert sac.n_updates == 0  # timed on copies
