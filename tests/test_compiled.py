@@ -105,8 +105,9 @@ def test_auto_uses_the_recorded_choice_of_this_machine_and_records_one_when_ther
     record.write_text(json.dumps({key: {"compiled": False}}))
     assert compiled.use_compiled(sac, batch) is False  # read, not measured
     record.unlink()
+    before = sac.generator.get_state()
     chosen = compiled.use_compiled(sac, batch)
     measured = json.loads(record.read_text())[key]
     assert chosen == measured["compiled"]
     assert measured["eager_updates_per_s"] > 0 and measured["compiled_updates_per_s"] > 0
-    assert sac.n_updates == 0  # timed on copies
+    assert sac.n_updates == 0 and torch.equal(sac.generator.get_state(), before)  # timed on copies

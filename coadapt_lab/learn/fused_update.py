@@ -7,12 +7,13 @@ backward is written out (dW = h^T g, db = sum g, dh = g W^T, the ReLU mask; the 
 networks.SquashedGaussian), Adam is applied in place on torch.optim's own state tensors (so
 checkpoints do not depend on the path), and no Python value is read back mid-update. The whole
 update is therefore one graph that `torch.compile` fuses (learn/compiled.py). Tests hold this
-path to the reference's gradients and trajectory.
+path to the reference, update by update.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import torch
 
@@ -46,6 +47,9 @@ class AdamState:
     beta1: float
     beta2: float
     eps: float
+    # this step's lr / bias_correction1 and sqrt(bias_correction2), set by advance(): a graph
+    # input, because inductor would otherwise recompute the powers for every element
+    scalars: torch.Tensor = field(default_factory=lambda: torch.zeros(2))
 
     @classmethod
     def of(cls, optimizer: torch.optim.Adam) -> AdamState:
@@ -70,16 +74,20 @@ class AdamState:
             group["eps"],
         )
 
+    def advance(self) -> None:
+        """Count the coming step (outside the graph) and set its bias corrections, computed as
+        torch.optim computes them, in Python floats."""
+        torch._foreach_add_(self.steps, 1)
+        step = float(self.steps[0])  # every tensor of the network has taken the same steps
+        self.scalars = torch.tensor([self.lr / (1 - self.beta1**step), math.sqrt(1 - self.beta2**step)])
+
     def step(self, params: list[torch.Tensor], grads: list[torch.Tensor]) -> None:
-        """Adam (Kingma & Ba 2015) in torch.optim's form, in place."""
-        for p, g, step, m, v in zip(params, grads, self.steps, self.exp_avgs, self.exp_avg_sqs):
-            step.add_(1)
+        """Adam (Kingma & Ba 2015) in torch.optim's form, in place; advance() came first."""
+        step_size, bias_correction2_sqrt = self.scalars[0], self.scalars[1]
+        for p, g, m, v in zip(params, grads, self.exp_avgs, self.exp_avg_sqs):
             m.lerp_(g, 1 - self.beta1)
             v.mul_(self.beta2).addcmul_(g, g, value=1 - self.beta2)
-            bias_correction1 = 1 - self.beta1**step
-            bias_correction2_sqrt = (1 - self.beta2**step).sqrt()
-            denom = (v.sqrt() / bias_correction2_sqrt).add_(self.eps)
-            p.addcdiv_(m, denom, value=-self.lr / bias_correction1)
+            p.sub_(step_size * m / ((v.sqrt() / bias_correction2_sqrt).add_(self.eps)))
 
 
 class _Pass:

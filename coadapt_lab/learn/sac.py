@@ -120,6 +120,10 @@ class SAC:
         constants = UpdateConstants(
             cfg.gamma, cfg.tau, cfg.grad_clip, self.target_entropy, cfg.auto_alpha, self.dtype
         )
+        for adam in (self._tensors.qf_adam, self._tensors.actor_adam):
+            adam.advance()
+        if cfg.auto_alpha:
+            self._tensors.alpha_adam.advance()
         shape = batch.actions.shape
         noise_next = torch.randn(shape, generator=self.generator)
         noise = torch.randn(shape, generator=self.generator)
