@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from coadapt_lab.errors import ConfigError, InvalidDesign
-from coadapt_lab.resources import load_robot_description
+from coadapt_lab.errors import InvalidDesign
+from coadapt_lab.robot_description import DesignTarget, robot_description
 
 
 @dataclass(frozen=True)
@@ -38,15 +38,6 @@ class Parameter:
 
 
 @dataclass(frozen=True)
-class LegDesign:
-    """What one leg gets from the design after mirroring."""
-
-    upper: float  # m, shoulder axis to elbow axis
-    lower: float  # m, elbow axis to foot centre
-    base_offset: float  # rad, offset of the base joint's range
-
-
-@dataclass(frozen=True)
 class Design:
     """A validated design vector; `values` is in SI units in the space's parameter order."""
 
@@ -64,46 +55,34 @@ class Design:
     def to_json(self) -> str:
         return json.dumps(self.as_dict())
 
-    def legs(self) -> list[LegDesign]:
-        return self.space.expand_to_legs(self.vector)
+    def settings(self) -> dict[tuple[str, str], float]:
+        """(link or joint, "length" or "offset") -> value: what the design sets on the robot."""
+        return {
+            (target.element, target.attribute): value
+            for targets, value in zip(self.space.targets, self.values)
+            for target in targets
+        }
 
     def display(self) -> list[tuple[str, str]]:
         return [(p.name, p.display(v)) for p, v in zip(self.space.parameters, self.values)]
 
 
 class DesignSpace:
-    """The bounded box of designs for one robot, with the left/right mirroring of its legs."""
+    """The bounded box of designs for one robot; each parameter sets link lengths or joint
+    offsets (a parameter that sets both legs of a pair mirrors them)."""
 
-    def __init__(self, parameters: Iterable[Parameter], leg_pairs: list[str]):
+    def __init__(self, parameters: Iterable[Parameter], targets: Iterable[tuple[DesignTarget, ...]]):
         self.parameters: tuple[Parameter, ...] = tuple(parameters)
+        self.targets: tuple[tuple[DesignTarget, ...], ...] = tuple(targets)
         self.names: tuple[str, ...] = tuple(p.name for p in self.parameters)
         self.low = np.array([p.low for p in self.parameters])
         self.high = np.array([p.high for p in self.parameters])
-        self.leg_pairs = leg_pairs  # pair name of each leg, e.g. ["front", "front", "middle", ...]
-        for pair in set(leg_pairs):
-            for suffix in ("upper", "lower", "base_offset"):
-                if f"{pair}_{suffix}" not in self.names:
-                    raise ConfigError(f"design space lacks parameter {pair}_{suffix!s}")
 
     @classmethod
     def for_robot(cls, robot: str) -> DesignSpace:
-        description = load_robot_description(robot)
-        try:
-            parameters = [
-                Parameter(
-                    name=str(p["name"]),
-                    unit=str(p["unit"]),
-                    low=float(p["low"]),
-                    high=float(p["high"]),
-                    original=float(p["original"]),
-                    description=str(p.get("description", "")),
-                )
-                for p in description["design"]
-            ]
-            pairs = [str(leg["pair"]) for leg in description["legs"]]
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(f"hardware/{robot}/robot.toml: bad [[design]] entry ({exc})") from None
-        return cls(parameters, pairs)
+        specs = robot_description(robot).parameters
+        parameters = [Parameter(s.name, s.unit, s.low, s.high, s.original, s.description) for s in specs]
+        return cls(parameters, [s.sets for s in specs])
 
     @property
     def dim(self) -> int:
@@ -180,15 +159,3 @@ class DesignSpace:
 
     def clip(self, vectors: np.ndarray) -> np.ndarray:
         return np.clip(vectors, self.low, self.high)
-
-    def expand_to_legs(self, vector: np.ndarray) -> list[LegDesign]:
-        """Mirror the per-pair parameters onto the legs (left and right of a pair are equal)."""
-        values = dict(zip(self.names, np.asarray(vector, dtype=float)))
-        return [
-            LegDesign(
-                upper=float(values[f"{pair}_upper"]),
-                lower=float(values[f"{pair}_lower"]),
-                base_offset=float(values[f"{pair}_base_offset"]),
-            )
-            for pair in self.leg_pairs
-        ]

@@ -198,11 +198,11 @@ def design_parts(design: Design, robot: str, template: SegmentTemplate, mode: st
     if mode not in MODES:
         raise LabError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
     model = RobotModel(design, robot)
-    tube_outer, tube_inner = model.tube_outer_radius * 1000, model.tube_inner_radius * 1000
+    tube_outer, tube_inner = (radius * 1000 for radius in model.tube)
     foot = model.foot_radius * 1000
     legs_of_pair: dict[str, list[str]] = {}
-    for spec in model.leg_specs:
-        legs_of_pair.setdefault(str(spec["pair"]), []).append(str(spec["name"]))
+    for limb in model.limbs:
+        legs_of_pair.setdefault(str(limb.group), []).append(limb.name)
     parts = []
     for pair, legs in legs_of_pair.items():
         for segment in ("upper", "lower"):

@@ -21,7 +21,7 @@ from coadapt_lab.config import Config, make_config, read_config, to_toml
 from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import ProjectExists, ProjectLocked, ProjectNotFound
 from coadapt_lab.files import atomic_write_bytes
-from coadapt_lab.resources import load_robot_description
+from coadapt_lab.robot_description import robot_description
 from coadapt_lab.store import Store
 
 CONFIG_NAME = "coadapt.toml"
@@ -135,7 +135,7 @@ def init_project(root: Path, robot: str, seed: int, preset: str) -> Project:
         raise ProjectExists(f"{root} is already a coadapt-lab project")
     if root.exists() and (not root.is_dir() or any(root.iterdir())):
         raise ProjectExists(f"{root} exists and is not an empty directory")
-    load_robot_description(robot)  # unknown robot -> ConfigError before anything is written
+    robot_description(robot)  # unknown robot -> ConfigError before anything is written
     config = replace(make_config(robot, seed, preset), provenance=provenance())
     root.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import tomllib
-from functools import cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -19,16 +18,20 @@ def data_root() -> Path:
     return Path(__file__).resolve().parent.parent
 
 
-def load_toml(path: Path) -> dict[str, Any]:
-    """Parse a TOML file, turning syntax errors into a ConfigError that names the file and line."""
+def read_toml(path: Path) -> tuple[str, dict[str, Any]]:
+    """(text, parsed) of a TOML file; syntax errors become a ConfigError naming the file and line."""
     try:
         text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read ({getattr(exc, 'strerror', None) or exc})") from None
     try:
-        return tomllib.loads(text)
+        return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+
+
+def load_toml(path: Path) -> dict[str, Any]:
+    return read_toml(path)[1]
 
 
 def robot_description_path(robot: str) -> Path:
@@ -38,12 +41,3 @@ def robot_description_path(robot: str) -> Path:
 def known_robots() -> list[str]:
     hardware = data_root() / "hardware"
     return sorted(p.parent.name for p in hardware.glob("*/robot.toml"))
-
-
-@cache
-def load_robot_description(robot: str) -> dict[str, Any]:
-    """The parsed robot.toml, read once per process (callers only read it)."""
-    path = robot_description_path(robot)
-    if not path.is_file():
-        raise ConfigError(f"unknown robot {robot!r}: expected one of {', '.join(known_robots()) or 'none'}")
-    return load_toml(path)

@@ -2,6 +2,8 @@
 
 This is the ONE source of geometry: the URDF for the simulation, the fabrication meshes and the
 rerun visuals are all generated from a `RobotModel`, so a segment is the same length everywhere.
+The body plan itself is data (robot_description.py, hardware/<robot>/robot.toml); the text below
+describes Daisy's.
 
 Frames (all right-handed, SI units): the base frame is the chassis centre, +x forward, +y left,
 +z up. Each leg has a frame per joint whose x axis points along the leg (outwards) and z up at
@@ -14,26 +16,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from coadapt_lab.designs import Design
-from coadapt_lab.errors import ConfigError
-from coadapt_lab.resources import load_robot_description
-
-
-@dataclass(frozen=True)
-class Actuator:
-    model: str
-    mass: float  # kg
-    peak_torque: float  # N*m, stall torque: the start of the torque-speed line
-    effort_limit: float  # N*m, the most torque its position controller commands
-    position_kp: float  # N*m/rad, position-controller gain
-    damping: float  # N*m*s/rad, torque opposing joint speed
-    max_speed: float  # rad/s, no-load speed: the torque-speed line reaches zero here
-    radius: float  # m
-    length: float  # m
+from coadapt_lab.robot_description import Actuator, PartSpec, robot_description
 
 
 @dataclass(frozen=True)
@@ -127,10 +114,24 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     )
 
 
-def _req(table: dict[str, Any], key: str, where: str) -> Any:
-    if key not in table:
-        raise ConfigError(f"{where}: missing key {key!r}")
-    return table[key]
+def _part_inertia(part: PartSpec, mass: float, length: float) -> np.ndarray:
+    """Inertia about the part's centre in the link frame (the actuator's cylinder along x, as
+    the model has always taken it)."""
+    if part.shape == "box":
+        return _box_inertia(mass, *part.size)
+    if part.shape == "sphere":
+        return _sphere_inertia(mass, part.size[0])
+    if part.shape == "tube":
+        return _cylinder_x_inertia(mass, part.size[0], length, part.size[1])
+    return _cylinder_x_inertia(mass, part.size[0], part.size[1])
+
+
+def _part_mass(part: PartSpec, length: float) -> float:
+    if part.mass is not None:
+        return part.mass
+    assert part.density is not None
+    outer, inner = part.size
+    return math.pi * (outer**2 - inner**2) * length * part.density
 
 
 class RobotModel:
@@ -139,189 +140,51 @@ class RobotModel:
     def __init__(self, design: Design, robot: str = "daisy"):
         self.design = design
         self.robot = robot
-        description = load_robot_description(robot)
-        where = f"hardware/{robot}/robot.toml"
-        self._where = where
-        self.actuators = {
-            name: Actuator(
-                model=name,
-                mass=float(_req(a, "mass", where)),
-                peak_torque=float(_req(a, "peak_torque", where)),
-                effort_limit=float(_req(a, "effort_limit", where)),
-                position_kp=float(_req(a, "position_kp", where)),
-                damping=float(_req(a, "damping", where)),
-                max_speed=float(_req(a, "max_speed", where)),
-                radius=float(_req(a, "radius", where)),
-                length=float(_req(a, "length", where)),
+        self.description = robot_description(robot)
+        settings = design.settings()
+        self.lengths = {e: v for (e, attribute), v in settings.items() if attribute == "length"}
+        offsets = {e: v for (e, attribute), v in settings.items() if attribute == "offset"}
+        self.links = [self._link(spec) for spec in self.description.links]
+        self.joints = [
+            Joint(
+                spec.name,
+                spec.parent,
+                spec.child,
+                (self._along(spec.parent, spec.at), *spec.origin[1:]) if spec.at is not None else spec.origin,
+                spec.yaw,
+                spec.axis,
+                spec.lower + offsets.get(spec.name, 0.0),
+                spec.upper + offsets.get(spec.name, 0.0),
+                spec.stand,
+                spec.action_range,
+                spec.actuator,
             )
-            for name, a in description["actuators"].items()
-        }
-        chassis = description["chassis"]
-        self.chassis_size = tuple(float(v) for v in _req(chassis, "size", where))
-        self.chassis_mass = float(_req(chassis, "mass", where))
-        segment = description["segment"]
-        self.tube_outer_radius = 0.5 * float(_req(segment, "outer_diameter", where))
-        self.tube_inner_radius = 0.5 * float(_req(segment, "inner_diameter", where))
-        self.tube_density = float(_req(segment, "density", where))
-        self.fittings_mass = float(_req(segment, "fittings_mass", where))
-        self.bracket_mass = float(_req(description["hip"], "bracket_mass", where))
-        self.foot_mass = float(_req(description["foot"], "mass", where))
-        self.foot_radius = float(_req(description["foot"], "radius", where))
-        joints = {j["name"]: j for j in description["joints"]}
-        self._joint_specs = joints
-        self.leg_specs = description["legs"]
-        self.links: list[Link] = []
-        self.joints: list[Joint] = []
-        self._build()
+            for spec in self.description.joints
+        ]
 
     # construction ------------------------------------------------------------------------
-    def tube_mass(self, length: float) -> float:
-        area = math.pi * (self.tube_outer_radius**2 - self.tube_inner_radius**2)
-        return area * length * self.tube_density
+    def _along(self, link: str, fraction: float) -> float:
+        return fraction * self.lengths[link]
 
-    def _fittings(self, length: float) -> list[tuple[float, np.ndarray, np.ndarray]]:
-        """The two tube-end fittings of a segment, half the fittings' mass at each end."""
-        half = 0.5 * self.fittings_mass
-        point = _sphere_inertia(half, self.tube_outer_radius)
-        return [(half, np.zeros(3), point), (half, np.array([length, 0.0, 0.0]), point)]
+    def _part_origin(self, link: str, part: PartSpec) -> tuple[float, float, float]:
+        if part.shape == "tube":
+            return (0.5 * self.lengths[link], 0.0, 0.0)
+        if part.at is not None:
+            return (self._along(link, part.at), *part.origin[1:])
+        return part.origin
 
-    def _build(self) -> None:
-        sx, sy, sz = self.chassis_size
-        base_actuator = self.actuators[self._joint_specs["base"]["actuator"]]
-        n_legs = len(self.leg_specs)
-        # Base actuators are bolted to the chassis, so their mass is the chassis's.
-        parts = [(self.chassis_mass, np.zeros(3), _box_inertia(self.chassis_mass, sx, sy, sz))]
-        for leg in self.leg_specs:
-            angle = math.radians(leg["mount_angle_deg"])
-            pos = leg["mount_radius"] * np.array([math.cos(angle), math.sin(angle), 0.0])
-            cyl = _cylinder_x_inertia(base_actuator.mass, base_actuator.radius, base_actuator.length)
-            parts.append((base_actuator.mass, pos, cyl))
-        self.links.append(Link("chassis", (Shape("box", (0.0, 0.0, 0.0), (sx, sy, sz)),), combine(parts)))
-        legs = self.design.legs()
-        if len(legs) != n_legs:
-            raise ConfigError(f"design has {len(legs)} legs, robot {self.robot} has {n_legs}")
-        for leg, leg_design in zip(self.leg_specs, legs):
-            self._build_leg(leg, leg_design)
-
-    def _build_leg(self, leg: dict[str, Any], leg_design: Any) -> None:
-        name = leg["name"]
-        side = 1.0 if leg["side"] == "left" else -1.0
-        angle = math.radians(leg["mount_angle_deg"])
-        radius = float(leg["mount_radius"])
-        base, shoulder, elbow = (self._joint_specs[k] for k in ("base", "shoulder", "elbow"))
-        shoulder_act = self.actuators[shoulder["actuator"]]
-        elbow_act = self.actuators[elbow["actuator"]]
-        pitch_axis = (0.0, -1.0, 0.0)
-        r_out, r_in = self.tube_outer_radius, self.tube_inner_radius
-
-        # hip: the shoulder actuator, turned by the base joint
-        offset = float(shoulder["offset"])
-        hip_shapes = (
-            # The shoulder actuator sits beside the chassis and never meets the ground first.
-            Shape(
-                "cylinder",
-                (offset, 0.0, 0.0),
-                (shoulder_act.radius, shoulder_act.length),
-                (0.0, 0.0, math.pi / 2),
-                collides=False,
-            ),
-        )
-        hip_inertial = combine(
-            [
-                (
-                    shoulder_act.mass,
-                    np.array([offset, 0.0, 0.0]),
-                    _cylinder_x_inertia(shoulder_act.mass, shoulder_act.radius, shoulder_act.length),
-                ),
-                (
-                    self.bracket_mass,
-                    np.array([0.5 * offset, 0.0, 0.0]),
-                    _box_inertia(self.bracket_mass, offset, 2 * shoulder_act.radius, 2 * shoulder_act.radius),
-                ),
-            ]
-        )
-        self.links.append(Link(f"{name}/hip", hip_shapes, hip_inertial))
-
-        # upper segment: tube from the shoulder axis to the elbow actuator
-        l1 = leg_design.upper
-        m_tube = self.tube_mass(l1)
-        upper_inertial = combine(
-            [
-                (m_tube, np.array([l1 / 2, 0.0, 0.0]), _cylinder_x_inertia(m_tube, r_out, l1, r_in)),
-                *self._fittings(l1),
-                (
-                    elbow_act.mass,
-                    np.array([l1, 0.0, 0.0]),
-                    _cylinder_x_inertia(elbow_act.mass, elbow_act.radius, elbow_act.length),
-                ),
-            ]
-        )
-        upper_shapes = (
-            Shape("cylinder", (l1 / 2, 0.0, 0.0), (r_out, l1)),
-            Shape("cylinder", (l1, 0.0, 0.0), (elbow_act.radius, elbow_act.length), (0.0, 0.0, math.pi / 2)),
-        )
-        self.links.append(Link(f"{name}/upper", upper_shapes, upper_inertial, length=l1))
-
-        # lower segment: tube from the elbow axis to the foot centre
-        l2 = leg_design.lower
-        m_tube = self.tube_mass(l2)
-        lower_inertial = combine(
-            [
-                (m_tube, np.array([l2 / 2, 0.0, 0.0]), _cylinder_x_inertia(m_tube, r_out, l2, r_in)),
-                *self._fittings(l2),
-                (self.foot_mass, np.array([l2, 0.0, 0.0]), _sphere_inertia(self.foot_mass, self.foot_radius)),
-            ]
-        )
-        lower_shapes = (
-            Shape("cylinder", (l2 / 2, 0.0, 0.0), (r_out, l2)),
-            Shape("sphere", (l2, 0.0, 0.0), (self.foot_radius,)),
-        )
-        self.links.append(Link(f"{name}/lower", lower_shapes, lower_inertial, length=l2))
-
-        half = float(base["half_range"])
-        xi = leg_design.base_offset
-        base_act = self.actuators[base["actuator"]]
-        self.joints += [
-            Joint(
-                f"{name}/base",
-                "chassis",
-                f"{name}/hip",
-                (radius * math.cos(angle), radius * math.sin(angle), 0.0),
-                angle,
-                (0.0, 0.0, -side),
-                -half + xi,
-                half + xi,
-                float(base["stand"]),
-                float(_req(base, "action_range", self._where)),
-                base_act,
-            ),
-            Joint(
-                f"{name}/shoulder",
-                f"{name}/hip",
-                f"{name}/upper",
-                (offset, 0.0, 0.0),
-                0.0,
-                pitch_axis,
-                float(shoulder["lower"]),
-                float(shoulder["upper"]),
-                float(shoulder["stand"]),
-                float(_req(shoulder, "action_range", self._where)),
-                shoulder_act,
-            ),
-            Joint(
-                f"{name}/elbow",
-                f"{name}/upper",
-                f"{name}/lower",
-                (l1, 0.0, 0.0),
-                0.0,
-                pitch_axis,
-                float(elbow["lower"]),
-                float(elbow["upper"]),
-                float(elbow["stand"]),
-                float(_req(elbow, "action_range", self._where)),
-                elbow_act,
-            ),
-        ]
+    def _link(self, spec) -> Link:
+        length = self.lengths.get(spec.name, 0.0)
+        shapes, masses = [], []
+        for part in spec.parts:
+            origin = self._part_origin(spec.name, part)
+            mass = _part_mass(part, length)
+            masses.append((mass, np.array(origin), _part_inertia(part, mass, length)))
+            if part.visible or part.collides:
+                size = (part.size[0], length) if part.shape == "tube" else part.size
+                kind = "cylinder" if part.shape == "tube" else part.shape
+                shapes.append(Shape(kind, origin, size, part.rpy, collides=part.collides))
+        return Link(spec.name, tuple(shapes), combine(masses), length=length)
 
     # queries -----------------------------------------------------------------------------
     @property
@@ -339,7 +202,7 @@ class RobotModel:
         return tuple(
             [f"{j}/position" for j in self.joint_names]
             + [f"{j}/velocity" for j in self.joint_names]
-            + ["base/vx", "base/vy", "base/vz", "base/roll", "base/pitch", "base/yaw", "base/height"]
+            + [f"base/{name}" for name in self.description.observation_base]
         )
 
     @property
@@ -405,7 +268,7 @@ class RobotModel:
         if base_pose is not None:
             world[:3, :3] = quat_to_matrix(base_pose[3:7])
             world[:3, 3] = base_pose[:3]
-        frames = {"chassis": world}
+        frames = {self.description.root: world}
         for joint, q in zip(self.joints, joint_positions):
             offset = np.eye(4)
             offset[:3, :3] = _rot_z(joint.origin_yaw)
@@ -413,15 +276,51 @@ class RobotModel:
             motion = np.eye(4)
             motion[:3, :3] = axis_angle_matrix(np.array(joint.axis), float(q))
             frames[joint.child] = frames[joint.parent] @ offset @ motion
-        for link in self.links:
-            if link.name.endswith("/lower"):
-                foot = np.eye(4)
-                foot[0, 3] = link.length
-                frames[link.name.replace("/lower", "/foot")] = frames[link.name] @ foot
+        for frame, (link, origin, _) in self.contact_points.items():
+            point = np.eye(4)
+            point[:3, 3] = origin
+            frames[frame] = frames[link] @ point
         return frames
+
+    @property
+    def contact_points(self) -> dict[str, tuple[str, tuple[float, float, float], float]]:
+        """Frame name (`legN/foot`) -> (link, centre in the link frame, radius) of every part the
+        description names `foot`."""
+        found = {}
+        for spec in self.description.links:
+            for part in spec.parts:
+                if part.name == "foot":
+                    frame = f"{spec.limb}/foot" if spec.limb else "foot"
+                    found[frame] = (spec.name, self._part_origin(spec.name, part), part.size[0])
+        return found
+
+    @property
+    def limbs(self):
+        return self.description.limbs
+
+    @property
+    def foot_radius(self) -> float:
+        return max(radius for _, _, radius in self.contact_points.values())
+
+    @property
+    def chassis_size(self) -> tuple[float, ...]:
+        """The root link's box (the chassis)."""
+        root = self.description.link(self.description.root)
+        return next(p.size for p in root.parts if p.shape == "box")
+
+    @property
+    def tube(self) -> tuple[float, float]:
+        """(outer, inner) radius of the fabricated segments' tube."""
+        return next(
+            p.size
+            for link in self.description.links
+            if link.fabricated
+            for p in link.parts
+            if p.shape == "tube"
+        )
 
     def standing_height(self) -> float:
         """Height of the chassis centre when every foot touches flat ground in the stand pose."""
         frames = self.forward_kinematics(self.stand_pose)
-        lowest = min(frames[f"{leg['name']}/foot"][2, 3] for leg in self.leg_specs)
-        return max(-lowest + self.foot_radius, 0.5 * self.chassis_size[2])
+        lowest = min(frames[name][2, 3] - radius for name, (_, _, radius) in self.contact_points.items())
+        return max(-lowest, 0.5 * self.chassis_size[2])

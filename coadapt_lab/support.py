@@ -65,7 +65,7 @@ def _support_loads(
     height = 0.0
     for _ in range(N_SAG_ITERATIONS):
         frames = model.forward_kinematics(pose)
-        feet = np.array([frames[f"{model.leg_specs[k]['name']}/foot"][:3, 3] for k in legs])
+        feet = np.array([frames[f"{model.limbs[k].name}/foot"][:3, 3] for k in legs])
         height = model.foot_radius - feet[:, 2].min()
         # vertical forces: sum f = W and no moment about the centre of mass (at the origin)
         balance = np.vstack([np.ones(len(legs)), feet[:, 0], feet[:, 1]])
@@ -99,7 +99,7 @@ def check_support(design: Design, robot: str, min_clearance: float) -> SupportCh
     actuators = PositionActuators.of(model)
     half_height = 0.5 * model.chassis_size[2]
     worst, clearance, why = 0.0, np.inf, ""
-    for phase, legs in (("standing", tuple(range(len(model.leg_specs)))), ("holding a tripod", TRIPOD_A)):
+    for phase, legs in (("standing", tuple(range(len(model.limbs)))), ("holding a tripod", TRIPOD_A)):
         loads, height, tips = _support_loads(model, actuators, legs)
         worst = max(worst, float(loads.max()))
         clearance = min(clearance, height - half_height)

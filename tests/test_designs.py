@@ -41,12 +41,15 @@ def test_unit_scaling_round_trips_and_lands_in_minus_one_one(design):
 
 @given(designs())
 def test_legs_of_a_pair_are_mirror_equal(design):
-    legs = design.legs()
-    assert len(legs) == 6
-    for left, right in ((0, 1), (2, 3), (4, 5)):
-        assert legs[left] == legs[right]
-    assert legs[0].upper == design.as_dict()["front_upper"]
-    assert legs[5].base_offset == design.as_dict()["rear_base_offset"]
+    settings = design.settings()
+    assert len(settings) == 18  # 6 legs x (upper length, lower length, base offset)
+    for left, right in (("leg1", "leg2"), ("leg3", "leg4"), ("leg5", "leg6")):
+        for target in (("upper", "length"), ("lower", "length"), ("base", "offset")):
+            assert (
+                settings[(f"{left}/{target[0]}", target[1])] == settings[(f"{right}/{target[0]}", target[1])]
+            )
+    assert settings[("leg1/upper", "length")] == design.as_dict()["front_upper"]
+    assert settings[("leg6/base", "offset")] == design.as_dict()["rear_base_offset"]
 
 
 @given(st.integers(0, 2**32 - 1))

@@ -16,22 +16,27 @@ designs = st.tuples(*[st.floats(p.low, p.high) for p in SPACE.parameters]).map(S
 @settings(max_examples=20, deadline=None)
 def test_segment_lengths_come_from_the_design(design):
     model = RobotModel(design)
-    for leg, leg_design in zip(model.leg_specs, design.legs()):
-        assert model.link(f"{leg['name']}/upper").length == leg_design.upper
-        assert model.link(f"{leg['name']}/lower").length == leg_design.lower
-        frames = model.forward_kinematics(np.zeros(18))
-        elbow_to_foot = frames[f"{leg['name']}/foot"][:3, 3] - frames[f"{leg['name']}/lower"][:3, 3]
-        assert np.linalg.norm(elbow_to_foot) == pytest.approx(leg_design.lower, abs=1e-9)
+    values = design.as_dict()
+    frames = model.forward_kinematics(np.zeros(18))
+    for limb in model.limbs:
+        upper, lower = values[f"{limb.group}_upper"], values[f"{limb.group}_lower"]
+        assert model.link(f"{limb.name}/upper").length == upper
+        assert model.link(f"{limb.name}/lower").length == lower
+        shoulder_to_elbow = frames[f"{limb.name}/lower"][:3, 3] - frames[f"{limb.name}/upper"][:3, 3]
+        assert np.linalg.norm(shoulder_to_elbow) == pytest.approx(upper, abs=1e-9)
+        elbow_to_foot = frames[f"{limb.name}/foot"][:3, 3] - frames[f"{limb.name}/lower"][:3, 3]
+        assert np.linalg.norm(elbow_to_foot) == pytest.approx(lower, abs=1e-9)
 
 
 @given(designs)
 @settings(max_examples=10, deadline=None)
 def test_base_range_is_offset_by_the_design(design):
     model = RobotModel(design)
-    bases = [j for j in model.joints if j.name.endswith("/base")]
-    for joint, leg in zip(bases, design.legs()):
-        assert joint.lower == pytest.approx(-0.35 + leg.base_offset)
-        assert joint.upper == pytest.approx(0.35 + leg.base_offset)
+    for limb in model.limbs:
+        joint = next(j for j in model.joints if j.name == f"{limb.name}/base")
+        offset = design.as_dict()[f"{limb.group}_base_offset"]
+        assert joint.lower == pytest.approx(-0.35 + offset)
+        assert joint.upper == pytest.approx(0.35 + offset)
 
 
 def test_actions_map_zero_to_stand_and_ends_to_the_working_range_within_the_limits():
