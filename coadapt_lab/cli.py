@@ -349,7 +349,10 @@ def next_design(
     top_k: Annotated[int, typer.Option("--top-k", min=0, help="Alternatives to show.")] = 3,
     replace: Annotated[bool, typer.Option(help="Propose anew although a proposal is unfinished.")] = False,
     force: Annotated[bool, typer.Option(help="Exploit even if the critic has seen few episodes.")] = False,
-    adapter: Annotated[str, typer.Option(help="Simulation adapter for --strategy sim.")] = "daisy-sim",
+    adapter: Annotated[
+        Optional[str],
+        typer.Option(help="Simulation adapter for --strategy sim [default: the robot's simulation]."),
+    ] = None,
     no_record: Annotated[bool, typer.Option("--no-record", help="Do not update proposals.rrd.")] = False,
     project: ProjectOption = None,
     wait: WaitOption = False,
@@ -627,8 +630,9 @@ def export_policy_command(
 @app.command()
 def run(
     adapter: Annotated[
-        str, typer.Option(help="An adapter that mounts designs itself (a simulation).")
-    ] = "daisy-sim",
+        Optional[str],
+        typer.Option(help="An adapter that mounts designs itself [default: the robot's simulation]."),
+    ] = None,
     designs: Annotated[int, typer.Option(min=1, help="Stop once this many designs have their episodes.")] = 3,
     preset: Annotated[
         Optional[str], typer.Option(help="Create the project (-p DIR) with this preset if it does not exist.")

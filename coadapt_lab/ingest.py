@@ -308,16 +308,16 @@ def write_template(project: Project, path: Path, n_steps: int = 20) -> None:
     current (else the original) design, with base poses and no rewards (they are computed)."""
     from datetime import UTC, datetime
 
-    from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+    from coadapt_lab.adapters.registry import adapter_name_for, open_adapter
     from coadapt_lab.episode_file import write_episode_file
     from coadapt_lab.gaits import tripod_action
 
     row = project.store.current_design()
     space = project.design_space
     design = space.from_mapping(row.effective_params) if row else space.original()
-    adapter = DaisySimAdapter(
-        replace(project.config.sim, episode_steps=n_steps), project.config.project.robot
-    )
+    robot = project.config.project.robot
+    simulation = adapter_name_for(None, robot)
+    adapter = open_adapter(simulation, robot, replace(project.config.sim, episode_steps=n_steps))
     clock = iter(range(n_steps))
     try:
         adapter.mount(design)
@@ -335,6 +335,6 @@ def write_template(project: Project, path: Path, n_steps: int = 20) -> None:
         "design_id": row.id if row else None,
         "design": design.as_dict(),
         "recorded_at": datetime.now(UTC).isoformat(timespec="seconds"),
-        "adapter": "daisy-sim (template)",
+        "adapter": f"{simulation} (template)",
     }
     write_episode_file(path, episode, metadata, adapter.spec.control_hz, with_rewards=False)

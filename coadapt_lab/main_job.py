@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from coadapt_lab.adapters.registry import open_adapter
+from coadapt_lab.adapters.registry import adapter_name_for, open_adapter
 from coadapt_lab.errors import AdapterError
 from coadapt_lab.fabricate import write_parts
 from coadapt_lab.ingest import run_trials
@@ -47,7 +47,7 @@ def finished_designs(project: Project) -> list[int]:
 
 def run_coadaptation(
     project: Project,
-    adapter_name: str,
+    adapter_name: str | None,
     n_designs: int,
     record: bool = True,
     say: Say = lambda message: None,
@@ -58,6 +58,7 @@ def run_coadaptation(
         config.proposal.strategy, config.proposal.optimizer, config.proposal.exploration
     )
     report = JobReport()
+    adapter_name = adapter_name_for(adapter_name, config.project.robot)
     adapter = open_adapter(adapter_name, config.project.robot, config.sim)
     try:
         if not adapter.spec.can_mount:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -34,10 +35,24 @@ def load_toml(path: Path) -> dict[str, Any]:
     return read_toml(path)[1]
 
 
+ROBOTS_ENV = "COADAPT_LAB_ROBOTS"
+
+
+def robot_folders() -> list[Path]:
+    """Where robot descriptions (<robot>/robot.toml) are looked for: the folders in
+    $COADAPT_LAB_ROBOTS (separated like PATH), a lab's own robots, then the built-in hardware/."""
+    extra = [Path(p) for p in os.environ.get(ROBOTS_ENV, "").split(os.pathsep) if p]
+    return [*extra, data_root() / "hardware"]
+
+
 def robot_description_path(robot: str) -> Path:
+    """The description of `robot` from the first folder that has one (else where the built-in
+    one would be, which does not exist)."""
+    for folder in robot_folders():
+        if (folder / robot / "robot.toml").is_file():
+            return folder / robot / "robot.toml"
     return data_root() / "hardware" / robot / "robot.toml"
 
 
 def known_robots() -> list[str]:
-    hardware = data_root() / "hardware"
-    return sorted(p.parent.name for p in hardware.glob("*/robot.toml"))
+    return sorted({p.parent.name for folder in robot_folders() for p in folder.glob("*/robot.toml")})

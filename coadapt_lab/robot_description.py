@@ -21,6 +21,7 @@ from coadapt_lab.resources import known_robots, read_toml, robot_description_pat
 
 SHAPES = ("box", "cylinder", "sphere", "tube")
 SIZE_LENGTHS = {"box": 3, "cylinder": 2, "sphere": 1}
+BASE_OBSERVABLES = ("vx", "vy", "vz", "roll", "pitch", "yaw", "height")  # body-frame velocity, Euler, z
 DESIGN_ATTRIBUTES = {"length": "links", "offset": "joints"}  # what a design parameter can set
 
 
@@ -275,12 +276,19 @@ class _Parser:
             links=tuple(links),
             joints=tuple(joints),
             parameters=tuple(self._parameter(t) for t in self.top.tables("design")),
-            observation_base=tuple(self.top.child(self.top.get("observation"), "observation").get("base")),
+            observation_base=self._observation_base(),
             limbs=tuple(limbs),
         )
         self._check_tree(description)
         self._check_parameters(description)
         return description
+
+    def _observation_base(self) -> tuple[str, ...]:
+        reader = self.top.child(self.top.get("observation"), "observation")
+        base = reader.get("base")
+        if not isinstance(base, list) or not base or any(name not in BASE_OBSERVABLES for name in base):
+            raise reader.fail("base", f"a list of base values from {', '.join(BASE_OBSERVABLES)}")
+        return tuple(base)
 
     def _actuators(self) -> dict[str, Actuator]:
         found = {}
@@ -395,7 +403,7 @@ class _Parser:
         name = reader.text_value("name")
         low, high, original = reader.number("low"), reader.number("high"), reader.number("original")
         if not low < high:
-            raise reader.fail("high", f"more than low ({low:g})")
+            raise reader.fail("low", f"less than high ({high:g})")
         if not low <= original <= high:
             raise reader.fail("original", f"within [low, high] = [{low:g}, {high:g}]")
         targets = []

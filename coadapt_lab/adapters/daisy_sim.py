@@ -174,7 +174,9 @@ class DaisySimAdapter:
         return observation, info
 
     def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
-        """The 43 observations and the info dict (base pose, termination, joint torques)."""
+        """The observations (joint positions, velocities, then the base values the description
+        lists) and the info dict (base pose, termination, joint torques)."""
+        assert self.model is not None
         p = self._client
         states = p.getJointStates(self._body, self._joint_ids)
         positions = np.array([s[0] for s in states])
@@ -182,11 +184,11 @@ class DaisySimAdapter:
         position, orientation = p.getBasePositionAndOrientation(self._body)
         linear, _ = p.getBaseVelocity(self._body)
         rotation = np.array(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
-        body_velocity = rotation.T @ np.asarray(linear)
-        euler = p.getEulerFromQuaternion(orientation)
-        observation = np.concatenate([positions, velocities, body_velocity, euler, [position[2]]]).astype(
-            np.float32
-        )
+        vx, vy, vz = rotation.T @ np.asarray(linear)
+        roll, pitch, yaw = p.getEulerFromQuaternion(orientation)
+        base = {"vx": vx, "vy": vy, "vz": vz, "roll": roll, "pitch": pitch, "yaw": yaw, "height": position[2]}
+        base_values = [base[name] for name in self.model.description.observation_base]
+        observation = np.concatenate([positions, velocities, base_values]).astype(np.float32)
         base_pose = np.array([*position, *orientation])
         chassis_contact = bool(p.getContactPoints(self._body, self._plane, -1, -1))
         flipped = self.task.flipped(base_pose)
@@ -210,7 +212,7 @@ class DaisySimAdapter:
         p = self._client
         frames = {}
         position, orientation = p.getBasePositionAndOrientation(self._body)
-        frames["chassis"] = _pose_matrix(position, orientation, p)
+        frames[self.model.description.root] = _pose_matrix(position, orientation, p)
         for j, joint in enumerate(self.model.joints):
             state = p.getLinkState(self._body, j, computeForwardKinematics=True)
             frames[joint.child] = _pose_matrix(state[4], state[5], p)

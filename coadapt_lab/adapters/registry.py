@@ -37,6 +37,13 @@ def load_adapter(name: str, **options: Any) -> Any:
     return adapter_class(name)(**options)
 
 
+def adapter_name_for(name: str | None, robot: str) -> str:
+    """`name`, or where none is given the simulation the robot's description names."""
+    from coadapt_lab.robot_description import robot_description
+
+    return name or robot_description(robot).simulation
+
+
 def open_adapter(name: str, robot: str, sim: Any) -> Any:
     """The adapter for a project: `robot` and `sim` (the project's [sim] section) are passed to
     the constructor where it takes them, so a simulation follows coadapt.toml."""

@@ -44,7 +44,7 @@ class ProposalOptions:
     top_k: int = 3
     replace: bool = False
     force: bool = False
-    adapter: str = "daisy-sim"  # the simulation the `sim` strategy rolls out on
+    adapter: str | None = None  # the simulation the `sim` strategy rolls out on (None: the robot's)
 
 
 @dataclass
@@ -258,14 +258,15 @@ class DesignSearch:
         return self._finish(result, self._penalised(self.exact), details)
 
     def _exploit_by_simulation(self, details: dict[str, Any]) -> np.ndarray:
-        from coadapt_lab.adapters.registry import open_adapter
+        from coadapt_lab.adapters.registry import adapter_name_for, open_adapter
 
         config = self.project.config
-        adapter = open_adapter(self.options.adapter, config.project.robot, config.sim)
+        name = adapter_name_for(self.options.adapter, config.project.robot)
+        adapter = open_adapter(name, config.project.robot, config.sim)
         try:
             if not adapter.spec.can_mount:
                 raise ProposalRefused(
-                    f"--strategy sim needs an adapter that mounts designs itself; {self.options.adapter} cannot"
+                    f"--strategy sim needs an adapter that mounts designs itself; {name} cannot"
                 )
             objective = SimObjective(
                 adapter, self.learner.agent, self.space, config.task, seed=self.project.seed
@@ -278,7 +279,7 @@ class DesignSearch:
                 self.config.pso_w,
             )
             result = self._optimise(self._penalised(objective), settings, self.options.optimizer)
-            details.update(strategy="sim", optimizer=self.options.optimizer, adapter=self.options.adapter)
+            details.update(strategy="sim", optimizer=self.options.optimizer, adapter=name)
             return self._finish(
                 result, self._penalised(objective), details, n_rescored=2 * self.options.top_k + 2
             )
