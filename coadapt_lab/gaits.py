@@ -1,4 +1,7 @@
-"""An open-loop tripod gait in action space: a sanity check that designs can walk at all."""
+"""An open-loop gait in action space, from the robot description's [gait] and its joints'
+gait amplitudes: a sanity check that designs can walk at all (and the episode template's
+motion). For Daisy it is a tripod gait: each tripod swings forward lifted, then pushes back
+pressed onto the ground."""
 
 from __future__ import annotations
 
@@ -6,33 +9,50 @@ import math
 
 import numpy as np
 
-TRIPOD_A = (0, 3, 4)  # legs 1, 4, 5 (left front, right middle, left rear)
-TRIPOD_B = (1, 2, 5)  # legs 2, 3, 6
+from coadapt_lab.errors import ConfigError
+from coadapt_lab.robot_description import RobotDescription, robot_description
 
 
-def tripod_action(
-    step: int,
-    control_hz: float,
-    period: float = 1.0,  # s per gait cycle
-    swing: float = 0.8,  # base-joint amplitude, action units
-    lift: float = 0.3,  # shoulder lift during the swing, action units
-    press: float = 0.9,  # shoulder push down during the stance (the actuators sag under load)
-) -> np.ndarray:
-    """(18,) action at `step`: each tripod swings forward lifted, then pushes back pressed onto the ground."""
-    phase = 2 * math.pi * step / (period * control_hz)
-    action = np.zeros(18)
-    for legs, offset in ((TRIPOD_A, 0.0), (TRIPOD_B, math.pi)):
-        phi = phase + offset
-        for leg in legs:
-            action[3 * leg] = swing * math.cos(phi)
-            action[3 * leg + 1] = lift * max(0.0, -math.sin(phi)) - press * max(0.0, math.sin(phi))
-    return action
+class Gait:
+    def __init__(self, description: RobotDescription):
+        if description.gait is None:
+            raise ConfigError(f"{description.path}: robot {description.name} has no [gait]")
+        self.period = description.gait.period
+        limb_index = {limb.name: i for i, limb in enumerate(description.limbs)}
+        self.groups = tuple(tuple(limb_index[name] for name in group) for group in description.gait.groups)
+        self.n_act = len(description.joints)
+        # per group, the joints of its limbs and their (swing, lift, press) amplitudes
+        self._joints = [
+            [
+                (j, joint.gait_swing, joint.gait_lift, joint.gait_press)
+                for j, joint in enumerate(description.joints)
+                if joint.name.split("/")[0] in group
+            ]
+            for group in description.gait.groups
+        ]
 
+    @classmethod
+    def of(cls, robot: str) -> Gait:
+        return cls(robot_description(robot))
 
-def tripod_hold_action(lift: float = 0.6) -> np.ndarray:
-    """(18,) action that lifts tripod B's shoulders and leaves tripod A standing: the support
-    a tripod gait needs at every step."""
-    action = np.zeros(18)
-    for leg in TRIPOD_B:
-        action[3 * leg + 1] = lift
-    return action
+    def action(self, step: int, control_hz: float) -> np.ndarray:
+        """(n_act,) action at `step`: group g is 2 pi g / n_groups behind the first in phase."""
+        phase = 2 * math.pi * step / (self.period * control_hz)
+        action = np.zeros(self.n_act)
+        for g, joints in enumerate(self._joints):
+            phi = phase + 2 * math.pi * g / len(self._joints)
+            for j, swing, lift, press in joints:
+                action[j] = (
+                    swing * math.cos(phi) + lift * max(0.0, -math.sin(phi)) - press * max(0.0, math.sin(phi))
+                )
+        return action
+
+    def hold_action(self, lift: float = 0.6) -> np.ndarray:
+        """(n_act,) action that lifts every group but the first and leaves the first standing:
+        the support a gait needs at every step."""
+        action = np.zeros(self.n_act)
+        for joints in self._joints[1:]:
+            for j, _, lift_amplitude, _ in joints:
+                if lift_amplitude > 0:
+                    action[j] = lift
+        return action

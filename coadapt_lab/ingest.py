@@ -310,7 +310,7 @@ def write_template(project: Project, path: Path, n_steps: int = 20) -> None:
 
     from coadapt_lab.adapters.registry import adapter_name_for, open_adapter
     from coadapt_lab.episode_file import write_episode_file
-    from coadapt_lab.gaits import tripod_action
+    from coadapt_lab.gaits import Gait
 
     row = project.store.current_design()
     space = project.design_space
@@ -318,12 +318,12 @@ def write_template(project: Project, path: Path, n_steps: int = 20) -> None:
     robot = project.config.project.robot
     simulation = adapter_name_for(None, robot)
     adapter = open_adapter(simulation, robot, replace(project.config.sim, episode_steps=n_steps))
-    clock = iter(range(n_steps))
+    clock, gait = iter(range(n_steps)), Gait.of(robot)
     try:
         adapter.mount(design)
         episode, _ = run_episode(
             adapter,
-            lambda obs: tripod_action(next(clock), adapter.spec.control_hz),
+            lambda obs: gait.action(next(clock), adapter.spec.control_hz),
             seed=0,
             task=project.config.task,
         )

@@ -298,6 +298,11 @@ class RobotModel:
     def limbs(self):
         return self.description.limbs
 
+    def limb_joints(self, limb: int) -> list[int]:
+        """Indices of the joints of limb number `limb`."""
+        prefix = f"{self.description.limbs[limb].name}/"
+        return [j for j, joint in enumerate(self.joints) if joint.name.startswith(prefix)]
+
     @property
     def foot_radius(self) -> float:
         return max(radius for _, _, radius in self.contact_points.values())

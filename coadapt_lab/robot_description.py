@@ -79,6 +79,17 @@ class JointSpec:
     stand: float
     action_range: float
     actuator: Actuator
+    # the scripted gait's amplitudes, action units: a cosine swing, a lift while swinging and a
+    # press while in stance (gaits.py)
+    gait_swing: float = 0.0
+    gait_lift: float = 0.0
+    gait_press: float = 0.0
+
+
+@dataclass(frozen=True)
+class GaitSpec:
+    period: float  # s per cycle
+    groups: tuple[tuple[str, ...], ...]  # limbs that move together; the groups take turns
 
 
 @dataclass(frozen=True)
@@ -118,6 +129,7 @@ class RobotDescription:
     parameters: tuple[ParameterSpec, ...]
     observation_base: tuple[str, ...]
     limbs: tuple[LimbSpec, ...]
+    gait: GaitSpec | None
 
     def link(self, name: str) -> LinkSpec:
         return next(link for link in self.links if link.name == name)
@@ -278,10 +290,23 @@ class _Parser:
             parameters=tuple(self._parameter(t) for t in self.top.tables("design")),
             observation_base=self._observation_base(),
             limbs=tuple(limbs),
+            gait=self._gait([limb.name for limb in limbs]),
         )
         self._check_tree(description)
         self._check_parameters(description)
         return description
+
+    def _gait(self, limbs: list[str]) -> GaitSpec | None:
+        if not self.top.has("gait"):
+            return None
+        reader = self.top.child(self.top.get("gait"), "gait")
+        groups = reader.get("groups")
+        if not isinstance(groups, list) or not groups or not all(isinstance(g, list) and g for g in groups):
+            raise reader.fail("groups", "a list of lists of limb names")
+        unknown = [name for group in groups for name in group if name not in limbs]
+        if unknown:
+            raise reader.fail("groups", f"limb names ({unknown[0]!r} is not one of {', '.join(limbs)})")
+        return GaitSpec(reader.number("period", positive=True), tuple(tuple(g) for g in groups))
 
     def _observation_base(self) -> tuple[str, ...]:
         reader = self.top.child(self.top.get("observation"), "observation")
@@ -396,6 +421,7 @@ class _Parser:
             f"{limb}/{local}" if limb else local, parent, qualified("child"), origin, yaw,
             reader.number("at", None), axis, lower, upper, reader.number("stand"),
             reader.number("action_range", positive=True), self._actuator(reader, "actuator"),
+            *(reader.number(f"gait_{key}", 0.0) for key in ("swing", "lift", "press")),
         )  # fmt: skip
 
     def _parameter(self, table: dict[str, Any]) -> ParameterSpec:

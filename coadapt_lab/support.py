@@ -1,8 +1,8 @@
 """Can a design carry itself? A quasi-static check from the robot model and its actuators, run
 before any design is proposed (and when the lab records one).
 
-Two supports are checked: standing on all six legs, and holding a tripod (the other three
-legs lifted), the support a walking gait needs at every step. For each, the feet carry the robot's
+Two supports are checked: standing on all legs, and on the first group of the robot's gait (for
+Daisy a tripod, the other three legs lifted), the support a walking gait needs at every step. For each, the feet carry the robot's
 weight by statics (vertical forces from the balance of forces and moments), and each stance foot
 may push inwards with a common friction force up to `FRICTION` times its load (for a tripod or
 six legs spread evenly around the body these inward forces cancel, so statics allows them); the
@@ -25,7 +25,7 @@ import numpy as np
 
 from coadapt_lab.actuators import PositionActuators
 from coadapt_lab.designs import Design
-from coadapt_lab.gaits import TRIPOD_A
+from coadapt_lab.gaits import Gait
 from coadapt_lab.robot import RobotModel
 
 GRAVITY = 9.81  # m/s^2
@@ -76,7 +76,7 @@ def _support_loads(
         per_vertical, per_inward = np.zeros(model.n_joints), np.zeros(model.n_joints)
         for k, leg in enumerate(legs):
             inward = np.array([*(-feet[k, :2] / np.linalg.norm(feet[k, :2])), 0.0])
-            for j in range(3 * leg, 3 * leg + 3):
+            for j in model.limb_joints(leg):
                 joint, frame = model.joints[j], frames[model.joints[j].child]
                 axis, lever = frame[:3, :3] @ np.asarray(joint.axis), feet[k] - frame[:3, 3]
                 # the motor holds against the ground's moment (lever x force) about its axis
@@ -94,12 +94,16 @@ def _support_loads(
 
 
 def check_support(design: Design, robot: str, min_clearance: float) -> SupportCheck:
-    """Standing on six legs and holding a tripod, quasi-statically (module docstring)."""
+    """Standing on all legs and on the gait's first group, quasi-statically (module docstring)."""
     model = RobotModel(design, robot)
     actuators = PositionActuators.of(model)
     half_height = 0.5 * model.chassis_size[2]
     worst, clearance, why = 0.0, np.inf, ""
-    for phase, legs in (("standing", tuple(range(len(model.limbs)))), ("holding a tripod", TRIPOD_A)):
+    phases = [("standing on all legs", tuple(range(len(model.limbs))))]
+    if model.description.gait is not None:  # the support a gait needs at every step: its first group
+        group = Gait(model.description).groups[0]
+        phases.append((f"standing on {', '.join(model.limbs[k].name for k in group)}", group))
+    for phase, legs in phases:
         loads, height, tips = _support_loads(model, actuators, legs)
         worst = max(worst, float(loads.max()))
         clearance = min(clearance, height - half_height)

@@ -13,12 +13,13 @@ import pytest
 
 from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
 from coadapt_lab.designs import DesignSpace
-from coadapt_lab.gaits import tripod_action
+from coadapt_lab.gaits import Gait
 from coadapt_lab.robot import RobotModel
 from coadapt_lab.urdf import urdf_text
 
 FINGERPRINT = Path(__file__).parent / "data" / "daisy_fingerprint.json"
 SPACE = DesignSpace.for_robot("daisy")
+GAIT = Gait.of("daisy")
 DESIGNS = {
     "original": {},
     "mixed": {
@@ -42,7 +43,7 @@ def fingerprint() -> dict:
             observation, info = adapter.reset(7)
             poses = [info["base_pose"]]
             for t in range(60):
-                observation, info = adapter.step(tripod_action(t, 20.0))
+                observation, info = adapter.step(GAIT.action(t, 20.0))
                 poses.append(info["base_pose"])
             found[name] = {
                 "links": {

@@ -11,7 +11,7 @@ from coadapt_lab.adapters.registry import available_adapters, load_adapter
 from coadapt_lab.config import SimConfig
 from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import AdapterError, InvalidDesign
-from coadapt_lab.gaits import tripod_action
+from coadapt_lab.gaits import Gait
 from coadapt_lab.tasks import heading
 
 SPACE = DesignSpace.for_robot("daisy")
@@ -57,7 +57,7 @@ DESIGNS_THAT_WALK = {
 @pytest.mark.parametrize("name", DESIGNS_THAT_WALK)
 def test_a_scripted_tripod_gait_walks_forward_for_ten_seconds(sim, name):
     design = SPACE.from_mapping(DESIGNS_THAT_WALK[name], base=SPACE.original())
-    poses, _, torques = rollout(sim, design, 200, lambda t: tripod_action(t, 20.0))
+    poses, _, torques = rollout(sim, design, 200, lambda t: Gait.of("daisy").action(t, 20.0))
     assert len(poses) == 201, "terminated while walking"
     assert sim.task.rewards(poses).sum() > 0
     assert (poses[-1, :3] - poses[0, :3]) @ heading(poses[0, 3:7]) > 0.3

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
-from coadapt_lab.gaits import tripod_hold_action
+from coadapt_lab.gaits import Gait
 from coadapt_lab.support import SupportOracle, check_support
 
 CLEARANCE = 0.05  # m, the default proposal.min_clearance
@@ -30,7 +30,11 @@ def test_short_legs_stand_easily(space):
 def test_all_segments_at_half_a_metre_cannot_carry_a_tripod(space):
     check = check_support(lengths(space, 0.5), "daisy", CLEARANCE)
     assert not check.stands and check.torque_margin < 0
-    assert "shoulder" in check.reason and "torque limit" in check.reason and "tripod" in check.reason
+    assert (
+        "shoulder" in check.reason
+        and "torque limit" in check.reason
+        and "on leg1, leg4, leg5" in check.reason
+    )
 
 
 def test_long_upper_segments_sag_the_chassis_below_the_clearance(space):
@@ -50,7 +54,7 @@ def test_the_quasi_static_loads_agree_with_the_simulation_holding_a_tripod(space
         sim.step(np.zeros(18))
     loads = []
     for _ in range(30):
-        _, info = sim.step(tripod_hold_action())
+        _, info = sim.step(Gait.of("daisy").hold_action())
         loads.append(np.abs(info["joint_torques"]) / sim.model.effort_limits)
     sim.close()
     measured = np.median(np.asarray(loads[-10:]), axis=0).max()
