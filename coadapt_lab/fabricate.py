@@ -193,46 +193,49 @@ def _mirror_x(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 
 # parts of a design -----------------------------------------------------------------------------
 def design_parts(design: Design, robot: str, template: SegmentTemplate, mode: str) -> list[Part]:
-    """One Part per distinct segment: pairs x {upper, lower}; left and right legs of a pair get
-    the same part (it is symmetric about its x-z plane), so quantities are 2 each."""
+    """One Part per distinct fabricated link (robot.toml `fabricated = true`): the same link of
+    the limbs of one group (a left/right pair) is the same part (it is symmetric about its x-z
+    plane), so Daisy's quantities are 2 each. A link's tube and foot come from its parts."""
     if mode not in MODES:
         raise LabError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
     model = RobotModel(design, robot)
-    tube_outer, tube_inner = (radius * 1000 for radius in model.tube)
-    foot = model.foot_radius * 1000
-    legs_of_pair: dict[str, list[str]] = {}
-    for limb in model.limbs:
-        legs_of_pair.setdefault(str(limb.group), []).append(limb.name)
+    same_part: dict[tuple[str, str], list[str]] = {}  # (group, link in the limb) -> links
+    for spec in model.description.links:
+        if spec.fabricated:
+            local = spec.name.rpartition("/")[2]
+            same_part.setdefault((spec.group or spec.limb or spec.name, local), []).append(spec.name)
     parts = []
-    for pair, legs in legs_of_pair.items():
-        for segment in ("upper", "lower"):
-            length = model.link(f"{legs[0]}/{segment}").length * 1000
-            foot_radius = foot if segment == "lower" else None
-            name = f"{pair}-{segment}"
-            far = foot if foot_radius else template.plate_diameter / 2
-            overall = length + template.plate_diameter / 2 + far
-            if mode == "solid":
-                mesh = solid_segment(template, length, tube_outer, foot_radius)
-                meshes = {f"{name}-x{len(legs)}": mesh}
-                mass = mesh.volume * 1e-9 * template.print_density
-                cut = None
-            else:
-                near, near_stop = socketed_end(template, tube_outer, None)
-                far_end, far_stop = socketed_end(template, tube_outer, foot_radius)
-                cut = length - near_stop - far_stop
-                if cut <= 0:
-                    raise LabError(
-                        f"{name}: a {length:.1f} mm segment is too short for tube mode; use --mode solid"
-                    )
-                meshes = {
-                    f"{name}-proximal-x{len(legs)}": near,
-                    f"{name}-{'foot' if foot_radius else 'distal'}-x{len(legs)}": _mirror_x(far_end),
-                }
-                tube_volume = math.pi * (tube_outer**2 - tube_inner**2) * cut
-                mass = (
-                    near.volume + far_end.volume
-                ) * 1e-9 * template.print_density + tube_volume * 1e-9 * template.tube_density
-            parts.append(Part(name, pair, segment, len(legs), length, meshes, cut, mass, overall))
+    for (pair, segment), legs in same_part.items():
+        spec = model.description.link(legs[0])
+        tube_outer, tube_inner = (r * 1000 for r in next(p.size for p in spec.parts if p.shape == "tube"))
+        feet = [p.size[0] * 1000 for p in spec.parts if p.name == "foot"]
+        length = model.link(legs[0]).length * 1000
+        foot_radius = feet[0] if feet else None
+        name = f"{pair}-{segment}"
+        far = foot_radius if foot_radius else template.plate_diameter / 2
+        overall = length + template.plate_diameter / 2 + far
+        if mode == "solid":
+            mesh = solid_segment(template, length, tube_outer, foot_radius)
+            meshes = {f"{name}-x{len(legs)}": mesh}
+            mass = mesh.volume * 1e-9 * template.print_density
+            cut = None
+        else:
+            near, near_stop = socketed_end(template, tube_outer, None)
+            far_end, far_stop = socketed_end(template, tube_outer, foot_radius)
+            cut = length - near_stop - far_stop
+            if cut <= 0:
+                raise LabError(
+                    f"{name}: a {length:.1f} mm segment is too short for tube mode; use --mode solid"
+                )
+            meshes = {
+                f"{name}-proximal-x{len(legs)}": near,
+                f"{name}-{'foot' if foot_radius else 'distal'}-x{len(legs)}": _mirror_x(far_end),
+            }
+            tube_volume = math.pi * (tube_outer**2 - tube_inner**2) * cut
+            mass = (
+                near.volume + far_end.volume
+            ) * 1e-9 * template.print_density + tube_volume * 1e-9 * template.tube_density
+        parts.append(Part(name, pair, segment, len(legs), length, meshes, cut, mass, overall))
     return parts
 
 

@@ -313,17 +313,6 @@ class RobotModel:
         root = self.description.link(self.description.root)
         return next(p.size for p in root.parts if p.shape == "box")
 
-    @property
-    def tube(self) -> tuple[float, float]:
-        """(outer, inner) radius of the fabricated segments' tube."""
-        return next(
-            p.size
-            for link in self.description.links
-            if link.fabricated
-            for p in link.parts
-            if p.shape == "tube"
-        )
-
     def standing_height(self) -> float:
         """Height of the chassis centre when every foot touches flat ground in the stand pose."""
         frames = self.forward_kinematics(self.stand_pose)

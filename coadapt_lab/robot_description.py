@@ -383,9 +383,12 @@ class _Parser:
         parts = tuple(self._part(reader.child(t, f"{where}.parts"), mirrored) for t in reader.tables("parts"))
         if not parts:
             raise reader.fail("parts", "at least one [[parts]] table")
-        return LinkSpec(
-            f"{limb}/{local}" if limb else local, parts, reader.flag("fabricated", False), limb, group
-        )
+        fabricated = reader.flag("fabricated", False)
+        if fabricated and not any(p.shape == "tube" for p in parts):
+            raise reader.fail(
+                "fabricated", "a link with a tube part (export-parts builds segments around it)"
+            )
+        return LinkSpec(f"{limb}/{local}" if limb else local, parts, fabricated, limb, group)
 
     def _joint(
         self, table: dict[str, Any], limb: str | None, mirrored: bool, mount: str | None,
