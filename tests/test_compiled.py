@@ -111,3 +111,45 @@ def test_auto_uses_the_recorded_choice_of_this_machine_and_records_one_when_ther
     assert chosen == measured["compiled"]
     assert measured["eager_updates_per_s"] > 0 and measured["compiled_updates_per_s"] > 0
     assert sac.n_updates == 0 and torch.equal(sac.generator.get_state(), before)  # timed on copies
+
+
+def failing_compile(function, **options):
+    def broken(*args):
+        raise RuntimeError("InvalidCxxCompiler: No working C++ compiler found\n(long details)")
+
+    return broken
+
+
+def test_a_failed_compile_is_one_line_when_on_and_the_eager_path_when_auto(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(compiled.torch, "compile", failing_compile)
+    compiled.compiled_sac_update.cache_clear()
+    try:
+        batch = filled_replay().batch(np.arange(64))
+        with pytest.raises(compiled.CompileFailed) as caught:
+            learner(replace(SMALL, compile="on")).update(batch)
+        assert "\n" not in str(caught.value) and "No working C++ compiler" in str(caught.value)
+        assert 'sac.compile = "off"' in str(caught.value)
+        sac = learner(replace(SMALL, compile="auto"))
+        sac.update(batch)  # trains, on the eager path
+        assert sac._compiled is False and sac.n_updates == 1
+        record = json.loads((tmp_path / "coadapt-lab" / "sac-compile.json").read_text())
+        assert "No working C++ compiler" in record[compiled.machine_key(sac)]["error"]
+    finally:
+        compiled.compiled_sac_update.cache_clear()  # the real compiler for the other tests
+
+
+def test_a_checkpoint_of_the_compiled_path_continues_on_the_eager_path():
+    replay = filled_replay()
+    rng = np.random.default_rng(3)
+    batches = [replay.batch(rng.integers(0, replay.n_transitions, 64)) for _ in range(31)]
+    trained = learner(replace(SMALL, compile="on"))
+    for batch in batches[:30]:
+        trained.update(batch)
+    eager = learner(SMALL, seed=9)
+    eager.load_state_dict(copy.deepcopy(trained.state_dict()))
+    eager.generator.set_state(trained.generator.get_state())
+    trained.update(batches[30])
+    eager.update(batches[30])
+    assert eager.n_updates == trained.n_updates == 31
+    assert float((parameters(eager) - parameters(trained)).abs().max()) < 2e-6

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 
 import torch
 
+from coadapt_lab.errors import LabError
 from coadapt_lab.files import atomic_write_bytes
 from coadapt_lab.learn.fused_update import sac_update
 
@@ -38,6 +39,10 @@ def cache_dir() -> Path:
     return Path(base) / "coadapt-lab"
 
 
+class CompileFailed(LabError):
+    """torch.compile could not build the update on this machine."""
+
+
 class CompiledUpdate:
     """The whole update as one inductor graph. Torch caches its compiled code on disk
     ($TORCHINDUCTOR_CACHE_DIR, by default /tmp/torchinductor_$USER): ~15 s to compile here, ~3 s
@@ -51,7 +56,14 @@ class CompiledUpdate:
         if self.compile_s is not None:
             return self.function(*args)
         started = time.perf_counter()
-        result = self.function(*args)
+        try:
+            result = self.function(*args)
+        except Exception as exc:  # no C++ compiler, an unsupported torch: say so in one line
+            first_line = (str(exc).strip().splitlines() or [""])[0][:200]
+            raise CompileFailed(
+                f"sac.compile: torch.compile could not build the SAC update ({type(exc).__name__}: "
+                f'{first_line}); set sac.compile = "off" (or "auto") in coadapt.toml'
+            ) from None
         self.compile_s = time.perf_counter() - started
         log.info("compiled the SAC update (or loaded it from the cache) in %.1f s", self.compile_s)
         return result
@@ -85,15 +97,19 @@ def _updates_per_second(sac: SAC, batch: Batch, n: int) -> float:
     return n / (time.perf_counter() - started)
 
 
-def calibrate(sac: SAC, batch: Batch) -> dict[str, float | bool]:
-    """Time both paths on a copy of `sac` (the learner itself is not touched)."""
+def calibrate(sac: SAC, batch: Batch) -> dict[str, float | bool | str]:
+    """Time both paths on a copy of `sac` (the learner itself is not touched); where compiling
+    fails, the eager path is the choice and the record says why."""
     eager = copy.deepcopy(sac)
     eager.config = replace(sac.config, compile="off")
     compiled = copy.deepcopy(sac)
     compiled.config = replace(sac.config, compile="on")
     eager_rate = _updates_per_second(eager, batch, CALIBRATION_UPDATES)
     started = time.perf_counter()
-    compiled.update(batch)
+    try:
+        compiled.update(batch)
+    except CompileFailed as exc:
+        return {"compiled": False, "eager_updates_per_s": round(eager_rate, 1), "error": str(exc)}
     compile_s = time.perf_counter() - started
     compiled_rate = _updates_per_second(compiled, batch, CALIBRATION_UPDATES)
     return {
