@@ -51,7 +51,10 @@ def _configure(project_root: Path, args: argparse.Namespace) -> None:
     for setting in args.set:  # SECTION.KEY=VALUE, the value in TOML syntax
         name, value = setting.split("=", 1)
         section, key = name.split(".", 1)
-        parsed = tomllib.loads(f"value = {value}")["value"]
+        try:
+            parsed = tomllib.loads(f"value = {value}")["value"]
+        except tomllib.TOMLDecodeError:  # a bare word: a string (sac.compile=off)
+            parsed = value
         config = replace(config, **{section: replace(getattr(config, section), **{key: parsed})})
     text = to_toml(config)
     path.write_text(to_toml(parse_config(text, path)))  # checked like a lab's own edit
