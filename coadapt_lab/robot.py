@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coadapt_lab.designs import Design
-from coadapt_lab.robot_description import Actuator, PartSpec, robot_description
+from coadapt_lab.robot_description import Actuator, LimbSpec, LinkSpec, PartSpec, robot_description
 
 
 @dataclass(frozen=True)
@@ -173,7 +173,7 @@ class RobotModel:
             return (self._along(link, part.at), *part.origin[1:])
         return part.origin
 
-    def _link(self, spec) -> Link:
+    def _link(self, spec: LinkSpec) -> Link:
         length = self.lengths.get(spec.name, 0.0)
         shapes, masses = [], []
         for part in spec.parts:
@@ -295,7 +295,7 @@ class RobotModel:
         return found
 
     @property
-    def limbs(self):
+    def limbs(self) -> tuple[LimbSpec, ...]:
         return self.description.limbs
 
     def limb_joints(self, limb: int) -> list[int]:

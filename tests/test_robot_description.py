@@ -218,3 +218,12 @@ def test_adding_a_robot_is_a_data_only_change(tmp_path):
     assert sorted(part["part"] for part in json.loads(exported.stdout)["parts"]) == ["left-bar", "right-bar"]
     unknown = run_cli("init", str(tmp_path / "other"), "--robot", "spot", env=env)
     assert "stick" in unknown.stderr and "daisy" in unknown.stderr
+
+
+def test_a_gait_names_limbs_of_the_robot(tmp_path):
+    good = SMALL + '\n[gait]\nperiod = 1.0\ngroups = [["left"], ["right"]]\n'
+    description, _ = parsed(tmp_path, good)
+    assert description.gait.groups == (("left",), ("right",))
+    with pytest.raises(ConfigError) as caught:
+        parsed(tmp_path, good.replace('[["left"], ["right"]]', '[["left", "middle"]]'))
+    assert "gait.groups" in str(caught.value) and "'middle' is not one of left, right" in str(caught.value)
