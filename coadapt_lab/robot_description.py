@@ -225,8 +225,17 @@ def _reflect_point(xyz: tuple[float, float, float]) -> tuple[float, float, float
     return (xyz[0], -xyz[1] or 0.0, xyz[2])
 
 
-def _reflect_rpy(rpy: tuple[float, float, float]) -> tuple[float, float, float]:
-    return (-rpy[0] or 0.0, rpy[1], -rpy[2] or 0.0)
+def _reflect_rpy(rpy: tuple[float, float, float], shape: str) -> tuple[float, float, float]:
+    """An orientation reflected through the x-z plane. A cylinder is the same solid turned by pi
+    about a line across its axis, so a cylinder only yawed keeps its yaw in (-pi/2, pi/2]: the
+    mirrored leg's actuator along y is written as the left leg's."""
+    roll, pitch, yaw = -rpy[0] or 0.0, rpy[1], -rpy[2] or 0.0
+    if shape == "cylinder" and roll == 0.0 and pitch == 0.0:
+        while yaw <= -math.pi / 2:
+            yaw += math.pi
+        while yaw > math.pi / 2:
+            yaw -= math.pi
+    return (roll, pitch, yaw)
 
 
 class _Parser:
@@ -368,7 +377,7 @@ class _Parser:
         origin = p.vector("origin", 3, [0.0, 0.0, 0.0])
         rpy = p.vector("rpy", 3, [0.0, 0.0, 0.0])
         if mirrored:
-            origin, rpy = _reflect_point(origin), _reflect_rpy(rpy)
+            origin, rpy = _reflect_point(origin), _reflect_rpy(rpy, shape)
         at = p.number("at", None)
         return PartSpec(
             shape, size, mass, density, origin, at, rpy,
