@@ -90,7 +90,9 @@ def parse_params(pairs: list[str] | None) -> dict[str, str]:
 @app.command()
 def init(
     directory: Annotated[Path, typer.Argument(help="New project directory.")],
-    robot: Annotated[str, typer.Option(help="Robot description under hardware/.")] = "daisy",
+    robot: Annotated[
+        str, typer.Option(help="Robot description: hardware/NAME or $COADAPT_LAB_ROBOTS/NAME.")
+    ] = "daisy",
     seed: Annotated[int, typer.Option(help="Project seed: every random choice derives from it.")] = 0,
     preset: Annotated[str, typer.Option(help="paper (the paper's budgets) or quick.")] = "paper",
     as_json: JsonOption = False,
