@@ -161,6 +161,7 @@ class RobotModel:
             )
             for spec in self.description.joints
         ]
+        self.contact_points = self._contact_points()  # frame -> (link, centre, radius): the feet
 
     # construction ------------------------------------------------------------------------
     def _along(self, link: str, fraction: float) -> float:
@@ -172,6 +173,17 @@ class RobotModel:
         if part.at is not None:
             return (self._along(link, part.at), *part.origin[1:])
         return part.origin
+
+    def _contact_points(self) -> dict[str, tuple[str, tuple[float, float, float], float]]:
+        """Frame name (`legN/foot`) -> (link, centre in the link frame, radius) of every part the
+        description names `foot`."""
+        found = {}
+        for spec in self.description.links:
+            for part in spec.parts:
+                if part.name == "foot":
+                    frame = f"{spec.limb}/foot" if spec.limb else "foot"
+                    found[frame] = (spec.name, self._part_origin(spec.name, part), part.size[0])
+        return found
 
     def _link(self, spec: LinkSpec) -> Link:
         length = self.lengths.get(spec.name, 0.0)
@@ -281,18 +293,6 @@ class RobotModel:
             point[:3, 3] = origin
             frames[frame] = frames[link] @ point
         return frames
-
-    @property
-    def contact_points(self) -> dict[str, tuple[str, tuple[float, float, float], float]]:
-        """Frame name (`legN/foot`) -> (link, centre in the link frame, radius) of every part the
-        description names `foot`."""
-        found = {}
-        for spec in self.description.links:
-            for part in spec.parts:
-                if part.name == "foot":
-                    frame = f"{spec.limb}/foot" if spec.limb else "foot"
-                    found[frame] = (spec.name, self._part_origin(spec.name, part), part.size[0])
-        return found
 
     @property
     def limbs(self) -> tuple[LimbSpec, ...]:

@@ -12,6 +12,7 @@ from coadapt_lab.errors import ConfigError
 from coadapt_lab.robot import RobotModel
 from coadapt_lab.robot_description import parse_description
 
+JOINT_BODY = 'actuator = "servo"\nlower = -1.0\nupper = 1.0\nstand = 0.0\naction_range = 0.5\n'
 SMALL = textwrap.dedent(
     """
     [robot]
@@ -66,12 +67,7 @@ SMALL = textwrap.dedent(
     parent = "@mount"
     child = "bar"
     axis = [0.0, 0.0, 1.0]
-    actuator = "servo"
-    lower = -1.0
-    upper = 1.0
-    stand = 0.0
-    action_range = 0.5
-
+    {JOINT_BODY}
     [[limbs]]
     name = "left"
     template = "arm"
@@ -95,7 +91,7 @@ SMALL = textwrap.dedent(
     original = 0.2
     sets = ["left/bar.length", "right/bar.length"]
     """
-)
+).replace("{JOINT_BODY}", JOINT_BODY)
 
 
 def parsed(tmp_path, text=SMALL):
@@ -156,19 +152,9 @@ def test_a_bad_description_is_one_line_naming_the_file_line_and_key(tmp_path, ol
 
 
 def test_joints_that_form_a_cycle_are_refused(tmp_path):
-    extra = textwrap.dedent(
-        """
-        [[joints]]
-        name = "loop"
-        parent = "left/bar"
-        child = "body"
-        axis = [0.0, 1.0, 0.0]
-        actuator = "servo"
-        lower = -1.0
-        upper = 1.0
-        stand = 0.0
-        action_range = 0.5
-        """
+    extra = (
+        '\n[[joints]]\nname = "loop"\nparent = "left/bar"\nchild = "body"\naxis = [0.0, 1.0, 0.0]\n'
+        + JOINT_BODY
     )
     with pytest.raises(ConfigError, match="two parents|cycle"):
         parsed(tmp_path, SMALL + extra)
