@@ -12,7 +12,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.ingest import run_trials
 from coadapt_lab.project import init_project, start_design
 from coadapt_lab.recording import episode_recorder
@@ -21,7 +21,7 @@ from coadapt_lab.recording import episode_recorder
 def ingest_seconds(root: Path, n_episodes: int, record: bool) -> float:
     with init_project(root, robot="daisy", seed=0, preset="quick") as project:
         start_design(project, project.design_space.original().as_dict(), "initial")
-        adapter = DaisySimAdapter(project.config.sim)
+        adapter = PyBulletSimAdapter(project.config.sim)
         try:
             started = time.perf_counter()
             run_trials(project, adapter, "daisy-sim", n_episodes, on_stored=episode_recorder(project, record))

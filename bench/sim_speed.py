@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.designs import DesignSpace
 
 
@@ -20,7 +20,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=4000)
     args = parser.parse_args()
-    sim = DaisySimAdapter()
+    sim = PyBulletSimAdapter()
     space = DesignSpace.for_robot("daisy")
     sim.mount(space.original())
     rng = np.random.default_rng(0)

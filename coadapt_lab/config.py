@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from coadapt_lab.errors import ConfigError
-from coadapt_lab.tasks import WalkForward
+from coadapt_lab.robot_description import robot_description
+from coadapt_lab.tasks import Task, WalkForward
 
 
 @dataclass(frozen=True)
@@ -125,7 +126,8 @@ class Config:
     sim: SimConfig = field(default_factory=SimConfig)
     ingest: IngestConfig = field(default_factory=IngestConfig)
     recording: RecordingConfig = field(default_factory=RecordingConfig)
-    task: WalkForward = field(default_factory=WalkForward)  # reward and falls (coadapt_lab.tasks)
+    # reward and falls (coadapt_lab.tasks): the robot description's task, as the project sets it
+    task: Task = field(default_factory=WalkForward)
     # fabrication constraint: design parameter -> the only values the lab can build (SI units),
     # e.g. stock tube lengths; proposals are snapped to them
     allowed_values: dict[str, tuple[float, ...]] = field(default_factory=dict)
@@ -154,14 +156,41 @@ _QUICK_OVERRIDES: dict[str, dict[str, Any]] = {
 
 
 def make_config(robot: str, seed: int, preset: str) -> Config:
-    """The configuration `init` writes: the paper's defaults, shrunk by the `quick` preset."""
+    """The configuration `init` writes: the paper's defaults with the robot's own (its task and
+    its description's [defaults]), shrunk by the `quick` preset."""
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r}: expected one of {', '.join(PRESETS)}")
-    config = Config(project=ProjectSection(robot=robot, seed=seed, preset=preset))
+    description = robot_description(robot)
+    config = Config(project=ProjectSection(robot=robot, seed=seed, preset=preset), task=description.task)
+    defaults = description.defaults
+    sections = _section_types()
+    for name, values in defaults.sections.items():
+        if name not in sections or name in ("project", "task"):
+            raise ConfigError(
+                f"{defaults.path}: [defaults.{name}]: expected a coadapt.toml section other than "
+                f"project and task ({', '.join(n for n in sections if n not in ('project', 'task'))})"
+            )
+        section = getattr(config, name)
+        config = replace(config, **{name: replace(section, **_typed(section, values, f"{defaults.path}: defaults.{name}"))})
     if preset == "quick":
         for section, values in _QUICK_OVERRIDES.items():
             config = replace(config, **{section: replace(getattr(config, section), **values)})
     return config
+
+
+def _typed(section: Any, values: dict[str, Any], where: str) -> dict[str, Any]:
+    """`values` for the dataclass `section`, each checked against its field's type; a wrong key
+    or value is a ConfigError naming `where`."""
+    known = {f.name: f.type for f in fields(section)}
+    typed = {}
+    for key, item in values.items():
+        if key not in known:
+            raise ConfigError(f"{where}.{key}: unknown key: expected one of {', '.join(known)}")
+        try:
+            typed[key] = _check_type(item, known[key])
+        except TypeError as exc:
+            raise ConfigError(f"{where}.{key} = {item!r}: expected {exc}") from None
+    return typed
 
 
 def _section_types() -> dict[str, type]:
@@ -260,6 +289,8 @@ def parse_config(text: str, path: Path) -> Config:
             )
         cls = sections[name]
         cls = globals()[cls] if isinstance(cls, str) else cls
+        if name == "task":  # the robot's kind of task
+            cls = type(robot_description(_project_robot(raw, text, path)).task)
         known = {f.name: f.type for f in fields(cls)}
         kwargs = {}
         for key, item in value.items():
@@ -274,6 +305,13 @@ def parse_config(text: str, path: Path) -> Config:
     config = Config(**built)
     _check_values(config, path, text)
     return config
+
+
+def _project_robot(raw: dict[str, Any], text: str, path: Path) -> str:
+    robot = raw.get("project", {}).get("robot", ProjectSection.robot)
+    if not isinstance(robot, str):
+        raise ConfigError(f"{path}:{_line_of(text, 'project', 'robot')}: project.robot = {robot!r}: expected a string")
+    return robot
 
 
 def _parse_allowed_values(value: dict[str, Any], text: str, path: Path) -> dict[str, tuple[float, ...]]:

@@ -22,7 +22,7 @@ class Parameter:
     """One design parameter."""
 
     name: str
-    unit: str  # "m" or "rad"
+    unit: str  # "m", "rad" or "×" (a factor of a nominal length)
     low: float
     high: float
     original: float
@@ -56,9 +56,10 @@ class Design:
         return json.dumps(self.as_dict())
 
     def settings(self) -> dict[tuple[str, str], float]:
-        """(link or joint, "length" or "offset") -> value: what the design sets on the robot."""
+        """(link or joint, "length" or "offset") -> value in m or rad: what the design sets on the
+        robot (a factor times its scale)."""
         return {
-            (target.element, target.attribute): value
+            (target.element, target.attribute): value * target.scale
             for targets, value in zip(self.space.targets, self.values)
             for target in targets
         }

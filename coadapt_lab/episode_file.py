@@ -20,7 +20,7 @@ import numpy as np
 from coadapt_lab.episodes import Episode
 from coadapt_lab.errors import InvalidEpisode
 from coadapt_lab.files import atomic_write_bytes
-from coadapt_lab.tasks import WalkForward
+from coadapt_lab.tasks import Task
 
 FORMAT_VERSION = 1
 ACTION_SLACK = 1e-6  # float rounding allowed beyond [-1, 1]
@@ -45,7 +45,7 @@ class EpisodeFile:
     design: dict[str, float] | None  # metadata.design: the measured vector, SI units
 
 
-def read_episode_file(path: Path, layout: EpisodeLayout, task: WalkForward) -> EpisodeFile:
+def read_episode_file(path: Path, layout: EpisodeLayout, task: Task) -> EpisodeFile:
     """Parse and validate one file; raises InvalidEpisode('FILE: field: expected ...')."""
 
     def fail(message: str) -> InvalidEpisode:
@@ -96,19 +96,19 @@ def read_episode_file(path: Path, layout: EpisodeLayout, task: WalkForward) -> E
         base_poses = _floats(fields["base_poses"], "base_poses", fail)
         if base_poses.shape != (n_steps + 1, 7):
             raise fail(f"base_poses has shape {base_poses.shape}: expected ({n_steps + 1}, 7)")
-    if "rewards" in fields:
-        rewards = _floats(fields["rewards"], "rewards", fail)
-        if rewards.shape != (n_steps,):
-            raise fail(f"rewards has shape {rewards.shape}: expected ({n_steps},)")
-    elif base_poses is not None:
-        rewards = task.rewards(base_poses.astype(np.float64))
-    else:
-        raise fail("field 'rewards' is missing: expected rewards, or base_poses to compute them from")
     terminated = _scalar(fields["terminated"], "terminated", bool, fail)
     truncated = _scalar(fields["truncated"], "truncated", bool, fail)
     control_hz = _scalar(fields["control_hz"], "control_hz", float, fail)
     if not control_hz > 0:
         raise fail(f"control_hz = {control_hz}: expected a positive rate in Hz")
+    if "rewards" in fields:
+        rewards = _floats(fields["rewards"], "rewards", fail)
+        if rewards.shape != (n_steps,):
+            raise fail(f"rewards has shape {rewards.shape}: expected ({n_steps},)")
+    elif base_poses is not None:
+        rewards = task.rewards(base_poses.astype(np.float64), control_hz)
+    else:
+        raise fail("field 'rewards' is missing: expected rewards, or base_poses to compute them from")
     metadata = _metadata(fields["metadata"], layout, fail)
     design = metadata.get("design")
     episode = Episode(

@@ -19,14 +19,18 @@ class Gait:
             raise ConfigError(f"{description.path}: robot {description.name} has no [gait]")
         self.period = description.gait.period
         limb_index = {limb.name: i for i, limb in enumerate(description.limbs)}
-        self.groups = tuple(tuple(limb_index[name] for name in group) for group in description.gait.groups)
+        # the limbs of each group (a group of a robot without limbs names joints)
+        self.groups = tuple(
+            tuple(limb_index[name] for name in group if name in limb_index) for group in description.gait.groups
+        )
         self.n_act = len(description.joints)
-        # per group, the joints of its limbs and their (swing, lift, press) amplitudes
+        # per group, its joints (or its limbs' joints), their (swing, lift, press) amplitudes and
+        # their phase leads
         self._joints = [
             [
-                (j, joint.gait_swing, joint.gait_lift, joint.gait_press)
+                (j, joint.gait_swing, joint.gait_lift, joint.gait_press, joint.gait_phase)
                 for j, joint in enumerate(description.joints)
-                if joint.name.split("/")[0] in group
+                if joint.name.split("/")[0] in group or joint.name in group
             ]
             for group in description.gait.groups
         ]
@@ -40,8 +44,8 @@ class Gait:
         phase = 2 * math.pi * step / (self.period * control_hz)
         action = np.zeros(self.n_act)
         for g, joints in enumerate(self._joints):
-            phi = phase + 2 * math.pi * g / len(self._joints)
-            for j, swing, lift, press in joints:
+            for j, swing, lift, press, lead in joints:
+                phi = phase + 2 * math.pi * g / len(self._joints) + lead
                 action[j] = (
                     swing * math.cos(phi) + lift * max(0.0, -math.sin(phi)) - press * max(0.0, math.sin(phi))
                 )
@@ -52,7 +56,7 @@ class Gait:
         the support a gait needs at every step."""
         action = np.zeros(self.n_act)
         for joints in self._joints[1:]:
-            for j, _, lift_amplitude, _ in joints:
+            for j, _, lift_amplitude, _, _ in joints:
                 if lift_amplitude > 0:
                     action[j] = lift
         return action

@@ -56,6 +56,7 @@ class Joint:
     child: str
     origin_xyz: tuple[float, float, float]  # m, in the parent's frame
     origin_yaw: float  # rad, about the parent's z
+    origin_pitch: float  # rad, then about the yawed y
     axis: tuple[float, float, float]
     lower: float  # rad
     upper: float  # rad
@@ -95,6 +96,18 @@ def _rot_z(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def _rot_y(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
+    """URDF's fixed-axis roll, pitch, yaw: Rz(yaw) Ry(pitch) Rx(roll)."""
+    roll, pitch, yaw = rpy
+    c, s = math.cos(roll), math.sin(roll)
+    return _rot_z(yaw) @ _rot_y(pitch) @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
 def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation matrix about a unit axis (Rodrigues)."""
     x, y, z = axis
@@ -130,8 +143,31 @@ def _part_mass(part: PartSpec, length: float) -> float:
     if part.mass is not None:
         return part.mass
     assert part.density is not None
+    if part.shape == "capsule":
+        radius = part.size[0]
+        return (math.pi * radius**2 * length + 4 / 3 * math.pi * radius**3) * part.density
     outer, inner = part.size
     return math.pi * (outer**2 - inner**2) * length * part.density
+
+
+def _capsule(part: PartSpec, length: float) -> tuple[list[Shape], list[tuple[float, np.ndarray, np.ndarray]]]:
+    """A capsule from its origin along its x: a cylinder and a sphere at each end (URDF has no
+    capsule; the contacts are the same), with the masses split by volume (the end caps' two
+    hemispheres weighed as half-spheres at the ends)."""
+    radius = part.size[0]
+    rotation = rpy_matrix(part.rpy)
+    start = np.asarray(part.origin)
+    direction = rotation[:, 0]
+    mass = _part_mass(part, length)
+    cylinder_share = length / (length + 4 / 3 * radius)
+    m_cylinder, m_cap = mass * cylinder_share, 0.5 * mass * (1 - cylinder_share)
+    centre = start + 0.5 * length * direction
+    ends = (start, start + length * direction)
+    shapes = [Shape("cylinder", tuple(float(v) for v in centre), (radius, length), part.rpy, part.collides)]
+    shapes += [Shape("sphere", tuple(float(v) for v in end), (radius,), collides=part.collides) for end in ends]
+    inertia = rotation @ _cylinder_x_inertia(m_cylinder, radius, length) @ rotation.T
+    masses = [(m_cylinder, centre, inertia)] + [(m_cap, end, _sphere_inertia(m_cap, radius)) for end in ends]
+    return shapes, masses
 
 
 class RobotModel:
@@ -142,6 +178,7 @@ class RobotModel:
         self.robot = robot
         self.description = robot_description(robot)
         settings = design.settings()
+        # links' lengths, and capsule parts' (LINK.PART) that a design parameter sets
         self.lengths = {e: v for (e, attribute), v in settings.items() if attribute == "length"}
         offsets = {e: v for (e, attribute), v in settings.items() if attribute == "offset"}
         self.links = [self._link(spec) for spec in self.description.links]
@@ -152,6 +189,7 @@ class RobotModel:
                 spec.child,
                 (self._along(spec.parent, spec.at), *spec.origin[1:]) if spec.at is not None else spec.origin,
                 spec.yaw,
+                spec.pitch,
                 spec.axis,
                 spec.lower + offsets.get(spec.name, 0.0),
                 spec.upper + offsets.get(spec.name, 0.0),
@@ -187,8 +225,15 @@ class RobotModel:
 
     def _link(self, spec: LinkSpec) -> Link:
         length = self.lengths.get(spec.name, 0.0)
-        shapes, masses = [], []
+        shapes: list[Shape] = []
+        masses: list[tuple[float, np.ndarray, np.ndarray]] = []
         for part in spec.parts:
+            if part.shape == "capsule":
+                own = part.length or self.lengths.get(f"{spec.name}.{part.name}", length)
+                capsule_shapes, capsule_masses = _capsule(part, own)
+                shapes += capsule_shapes if part.visible or part.collides else []
+                masses += capsule_masses
+                continue
             origin = self._part_origin(spec.name, part)
             mass = _part_mass(part, length)
             masses.append((mass, np.array(origin), _part_inertia(part, mass, length)))
@@ -284,6 +329,8 @@ class RobotModel:
         for joint, q in zip(self.joints, joint_positions):
             offset = np.eye(4)
             offset[:3, :3] = _rot_z(joint.origin_yaw)
+            if joint.origin_pitch:
+                offset[:3, :3] = offset[:3, :3] @ _rot_y(joint.origin_pitch)
             offset[:3, 3] = joint.origin_xyz
             motion = np.eye(4)
             motion[:3, :3] = axis_angle_matrix(np.array(joint.axis), float(q))
@@ -313,8 +360,29 @@ class RobotModel:
         root = self.description.link(self.description.root)
         return next(p.size for p in root.parts if p.shape == "box")
 
+    @property
+    def planar(self) -> bool:
+        """The root moves in the x-z plane only (x, z and pitch)."""
+        return self.description.base == "planar"
+
     def standing_height(self) -> float:
-        """Height of the chassis centre when every foot touches flat ground in the stand pose."""
+        """Height of the root's origin when the body rests on flat ground in the stand pose: on
+        its feet where it has any, else on its lowest colliding shape."""
         frames = self.forward_kinematics(self.stand_pose)
-        lowest = min(frames[name][2, 3] - radius for name, (_, _, radius) in self.contact_points.items())
-        return max(-lowest, 0.5 * self.chassis_size[2])
+        if self.contact_points:
+            lowest = min(frames[name][2, 3] - radius for name, (_, _, radius) in self.contact_points.items())
+            return max(-lowest, 0.5 * self.chassis_size[2])
+        return -min(_lowest_point(frames[link.name], shape) for link in self.links for shape in link.shapes if shape.collides)
+
+
+def _lowest_point(frame: np.ndarray, shape: Shape) -> float:
+    """World z of the lowest point of a shape on a link at `frame` (4x4)."""
+    rotation = frame[:3, :3] @ rpy_matrix(shape.rpy)
+    centre_z = float((frame @ np.array([*shape.origin, 1.0]))[2])
+    if shape.kind == "sphere":
+        return centre_z - shape.size[0]
+    if shape.kind == "box":
+        return centre_z - 0.5 * float(np.abs(rotation[2]) @ np.asarray(shape.size))
+    radius, length = shape.size  # a cylinder along its x
+    axis_z = rotation[2, 0]
+    return centre_z - 0.5 * length * abs(axis_z) - radius * math.sqrt(max(0.0, 1 - axis_z**2))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -19,10 +19,15 @@ from typing import Any
 from coadapt_lab.errors import ConfigError
 from coadapt_lab.resources import known_robots, read_toml, robot_description_path
 
-SHAPES = ("box", "cylinder", "sphere", "tube")
-SIZE_LENGTHS = {"box": 3, "cylinder": 2, "sphere": 1}
-BASE_OBSERVABLES = ("vx", "vy", "vz", "roll", "pitch", "yaw", "height")  # body-frame velocity, Euler, z
+SHAPES = ("box", "cylinder", "sphere", "tube", "capsule")
+SIZE_LENGTHS = {"box": 3, "cylinder": 2, "sphere": 1, "capsule": 1}
+# body-frame velocity, Euler angles and z; the world-frame speeds and pitch rate of a planar body
+BASE_OBSERVABLES = (
+    "vx", "vy", "vz", "roll", "pitch", "yaw", "height", "forward_speed", "vertical_speed", "pitch_rate",
+)  # fmt: skip
 DESIGN_ATTRIBUTES = {"length": "links", "offset": "joints"}  # what a design parameter can set
+BASES = ("floating", "planar")  # planar: the root moves in the x-z plane only (x, z and pitch)
+UNITS = ("m", "rad", "×")  # × : a factor of a nominal length (the paper's planar tasks)
 
 
 @dataclass(frozen=True)
@@ -44,7 +49,7 @@ class PartSpec:
     length), sphere (radius,), tube along the segment (outer radius, inner radius)."""
 
     shape: str
-    size: tuple[float, ...]
+    size: tuple[float, ...]  # capsule: (radius,)
     mass: float | None  # kg; None: from the density and the volume
     density: float | None  # kg/m^3
     origin: tuple[float, float, float]
@@ -54,6 +59,9 @@ class PartSpec:
     collides: bool
     name: str | None = None  # "foot": a contact point
     actuator: Actuator | None = None
+    # m, a capsule's length from its origin along its x; None: the segment's length (or what a
+    # design parameter sets as LINK.PART.length)
+    length: float | None = None
 
 
 @dataclass(frozen=True)
@@ -72,6 +80,7 @@ class JointSpec:
     child: str
     origin: tuple[float, float, float]  # m, in the parent frame
     yaw: float  # rad, about the parent's z
+    pitch: float  # rad, then about the (yawed) y: a planar segment's rest direction
     at: float | None  # fraction of the parent segment's length along x, instead of origin x
     axis: tuple[float, float, float]
     lower: float
@@ -84,6 +93,7 @@ class JointSpec:
     gait_swing: float = 0.0
     gait_lift: float = 0.0
     gait_press: float = 0.0
+    gait_phase: float = 0.0  # rad, this joint's lead over its group's phase
 
 
 @dataclass(frozen=True)
@@ -94,8 +104,9 @@ class GaitSpec:
 
 @dataclass(frozen=True)
 class DesignTarget:
-    element: str  # a link or joint name
+    element: str  # a link or joint name, or LINK.PART for a capsule part's length
     attribute: str  # "length" (a link's) or "offset" (a joint range's)
+    scale: float = 1.0  # what one unit of the parameter sets (m or rad per unit)
 
 
 @dataclass(frozen=True)
@@ -117,11 +128,22 @@ class LimbSpec:
 
 
 @dataclass(frozen=True)
+class Defaults:
+    """[defaults.SECTION] tables: the coadapt.toml values a new project of this robot starts
+    from (config.make_config checks them as it would coadapt.toml)."""
+
+    sections: dict[str, dict[str, Any]]
+    path: Path
+
+
+@dataclass(frozen=True)
 class RobotDescription:
     name: str
     description: str
     simulation: str  # the adapter that simulates it
-    root: str  # the floating base link
+    environment: str  # its Gymnasium environment: coadapt/<this>
+    root: str  # the base link
+    base: str  # floating | planar
     path: Path
     actuators: dict[str, Actuator]
     links: tuple[LinkSpec, ...]
@@ -130,6 +152,14 @@ class RobotDescription:
     observation_base: tuple[str, ...]
     limbs: tuple[LimbSpec, ...]
     gait: GaitSpec | None
+    task: Any  # the task (coadapt_lab.tasks): reward and falls from base poses
+    defaults: Defaults
+
+    @property
+    def stands_on_feet(self) -> bool:
+        """A floating body on limbs with feet: what the support check (support.py) can judge."""
+        feet = {link.limb for link in self.links if any(p.name == "foot" for p in link.parts)}
+        return self.base == "floating" and bool(self.limbs) and all(limb.name in feet for limb in self.limbs)
 
     def link(self, name: str) -> LinkSpec:
         return next(link for link in self.links if link.name == name)
@@ -287,11 +317,16 @@ class _Parser:
             for t in template.tables("joints"):
                 joints.append(self._joint(t, name, mirrored, mount, mount_xyz, angle))
         joints += [self._joint(t, None, False, None, (0.0, 0.0, 0.0), 0.0) for t in self.top.tables("joints")]
+        base = head.get("base", "floating")
+        if base not in BASES:
+            raise head.fail("base", " or ".join(BASES))
         description = RobotDescription(
             name=head.text_value("name"),
             description=str(head.get("description", "")),
             simulation=head.text_value("simulation"),
+            environment=head.text_value("environment", f"{head.get('name', self.robot)}-v0"),
             root=head.text_value("root"),
+            base=base,
             path=self.path,
             actuators=self.actuators,
             links=tuple(links),
@@ -299,23 +334,52 @@ class _Parser:
             parameters=tuple(self._parameter(t) for t in self.top.tables("design")),
             observation_base=self._observation_base(),
             limbs=tuple(limbs),
-            gait=self._gait([limb.name for limb in limbs]),
+            gait=self._gait([limb.name for limb in limbs] + [joint.name for joint in joints]),
+            task=self._task(),
+            defaults=self._defaults(),
         )
         self._check_tree(description)
         self._check_parameters(description)
         return description
 
-    def _gait(self, limbs: list[str]) -> GaitSpec | None:
+    def _gait(self, members: list[str]) -> GaitSpec | None:
+        """[gait]: groups of limbs (or, on a robot without limbs, of joints) that take turns."""
         if not self.top.has("gait"):
             return None
         reader = self.top.child(self.top.get("gait"), "gait")
         groups = reader.get("groups")
         if not isinstance(groups, list) or not groups or not all(isinstance(g, list) and g for g in groups):
-            raise reader.fail("groups", "a list of lists of limb names")
-        unknown = [name for group in groups for name in group if name not in limbs]
+            raise reader.fail("groups", "a list of lists of limb or joint names")
+        unknown = [name for group in groups for name in group if name not in members]
         if unknown:
-            raise reader.fail("groups", f"limb names ({unknown[0]!r} is not one of {', '.join(limbs)})")
+            raise reader.fail(
+                "groups", f"limb or joint names ({unknown[0]!r} is not one of {', '.join(members)})"
+            )
         return GaitSpec(reader.number("period", positive=True), tuple(tuple(g) for g in groups))
+
+    def _task(self) -> Any:
+        """[task]: `kind` (one of coadapt_lab.tasks.TASKS) and the values of its parameters."""
+        from coadapt_lab.tasks import TASKS  # tasks.py reads robot.py, which reads this module
+
+        reader = self.top.child(self.top.get("task"), "task")
+        kind = reader.text_value("kind")
+        if kind not in TASKS:
+            raise reader.fail("kind", " or ".join(TASKS))
+        task_class = TASKS[kind]
+        known = {f.name: f.type for f in fields(task_class)}
+        values: dict[str, Any] = {}
+        for key in reader.table:
+            if key == "kind":
+                continue
+            if key not in known:
+                raise reader.fail(key, f"a parameter of the {kind} task ({', '.join(known)})")
+            values[key] = reader.flag(key, False) if known[key] in (bool, "bool") else reader.number(key)
+        return task_class(**values)
+
+    def _defaults(self) -> Defaults:
+        reader = self.top.child(self.top.get("defaults", {}), "defaults")
+        sections = {name: dict(reader.child(table, f"defaults.{name}").table) for name, table in reader.table.items()}
+        return Defaults(sections, self.path)
 
     def _observation_base(self) -> tuple[str, ...]:
         reader = self.top.child(self.top.get("observation"), "observation")
@@ -331,7 +395,9 @@ class _Parser:
             found[name] = Actuator(
                 model=name,
                 **{
-                    key: a.number(key, positive=key != "damping", low=0.0)
+                    # a simulated motor may be massless and drawn nowhere
+                    key: a.number(key, 0.0 if key in ("mass", "radius", "length") else ..., low=0.0,
+                                  positive=key not in ("damping", "mass", "radius", "length"))
                     for key in (
                         "mass",
                         "peak_torque",
@@ -354,7 +420,10 @@ class _Parser:
 
     def _part(self, p: _Reader, mirrored: bool) -> PartSpec:
         actuator = self._actuator(p, "actuator") if p.has("actuator") else None
+        length = None
         if actuator is not None:
+            if min(actuator.radius, actuator.length, actuator.mass) <= 0:
+                raise p.fail("actuator", "an actuator with a mass, radius and length (it is a part here)")
             shape, size, mass, density = "cylinder", (actuator.radius, actuator.length), actuator.mass, None
         else:
             shape = p.text_value("shape")
@@ -367,6 +436,8 @@ class _Parser:
                 size = (0.5 * outer, 0.5 * inner)
             else:
                 size = p.vector("size", SIZE_LENGTHS[shape], positive=True)
+            if shape == "capsule":
+                length = p.number("length", None, positive=True)
             mass = p.number("mass", None, positive=True)
             density = None
             if mass is None:
@@ -381,7 +452,7 @@ class _Parser:
         at = p.number("at", None)
         return PartSpec(
             shape, size, mass, density, origin, at, rpy,
-            p.flag("visible", True), p.flag("collides", True), p.get("name", None), actuator,
+            p.flag("visible", True), p.flag("collides", True), p.get("name", None), actuator, length,
         )  # fmt: skip
 
     def _link(self, table: dict[str, Any], limb: str | None, mirrored: bool, group: str | None) -> LinkSpec:
@@ -419,6 +490,7 @@ class _Parser:
         at_mount = reader.get("parent") == "@mount"
         origin = mount_xyz if at_mount else reader.vector("origin", 3, [0.0, 0.0, 0.0])
         yaw = mount_yaw if at_mount else math.radians(reader.number("yaw_deg", 0.0))
+        pitch = math.radians(reader.number("pitch_deg", 0.0))
         axis = reader.vector("axis", 3)
         norm = math.sqrt(sum(v * v for v in axis))
         if abs(norm - 1.0) > 1e-9:
@@ -430,10 +502,11 @@ class _Parser:
         if not lower < upper:
             raise reader.fail("upper", f"more than lower ({lower:g})")
         return JointSpec(
-            f"{limb}/{local}" if limb else local, parent, qualified("child"), origin, yaw,
+            f"{limb}/{local}" if limb else local, parent, qualified("child"), origin, yaw, pitch,
             reader.number("at", None), axis, lower, upper, reader.number("stand"),
             reader.number("action_range", positive=True), self._actuator(reader, "actuator"),
             *(reader.number(f"gait_{key}", 0.0) for key in ("swing", "lift", "press")),
+            math.radians(reader.number("gait_phase_deg", 0.0)),
         )  # fmt: skip
 
     def _parameter(self, table: dict[str, Any]) -> ParameterSpec:
@@ -444,17 +517,23 @@ class _Parser:
             raise reader.fail("low", f"less than high ({high:g})")
         if not low <= original <= high:
             raise reader.fail("original", f"within [low, high] = [{low:g}, {high:g}]")
+        unit = reader.text_value("unit")
+        if unit not in UNITS:
+            raise reader.fail("unit", " or ".join(UNITS))
+        scale = reader.number("scale", 1.0, positive=True)
+        if unit == "×" and not reader.has("scale"):
+            raise reader.fail("unit", "a `scale` with a factor (×): the length one unit sets, in m")
         targets = []
         for item in reader.get("sets"):
             element, _, attribute = str(item).rpartition(".")
             if attribute not in DESIGN_ATTRIBUTES or not element:
-                raise reader.fail("sets", "a list of 'LINK.length' or 'JOINT.offset' targets")
-            targets.append(DesignTarget(element, attribute))
+                raise reader.fail("sets", "a list of 'LINK.length', 'LINK.PART.length' or 'JOINT.offset' targets")
+            targets.append(DesignTarget(element, attribute, scale))
         if not targets:
             raise reader.fail("sets", "at least one 'LINK.length' or 'JOINT.offset' target")
         return ParameterSpec(
             name,
-            reader.text_value("unit"),
+            unit,
             low,
             high,
             original,
@@ -490,6 +569,7 @@ class _Parser:
 
     def _check_parameters(self, d: RobotDescription) -> None:
         links = {link.name for link in d.links}
+        links |= {f"{link.name}.{p.name}" for link in d.links for p in link.parts if p.shape == "capsule" and p.name}
         joints = {joint.name for joint in d.joints}
         set_lengths = set()
         for parameter in d.parameters:
@@ -499,12 +579,16 @@ class _Parser:
                     line = _Reader(self.path, self.text, {}, "", parameter.name).line("sets")
                     raise ConfigError(
                         f"{self.path}:{line}: design.{parameter.name} sets {target.element}.{target.attribute}:"
-                        f" expected a {DESIGN_ATTRIBUTES[target.attribute][:-1]} of the robot"
+                        f" expected a {DESIGN_ATTRIBUTES[target.attribute][:-1]} (or a named capsule part) of the robot"
                     )
                 if target.attribute == "length":
                     set_lengths.add(target.element)
         for link in d.links:
-            needs_length = any(p.at is not None or p.shape == "tube" for p in link.parts)
+            needs_length = any(
+                p.at is not None or p.shape == "tube"
+                or (p.shape == "capsule" and p.length is None and f"{link.name}.{p.name}" not in set_lengths)
+                for p in link.parts
+            )  # fmt: skip
             needs_length |= any(j.parent == link.name and j.at is not None for j in d.joints)
             if needs_length and link.name not in set_lengths:
                 raise ConfigError(

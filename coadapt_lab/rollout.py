@@ -9,7 +9,7 @@ import numpy as np
 
 from coadapt_lab.adapters.base import HardwareAdapter
 from coadapt_lab.episodes import Episode
-from coadapt_lab.tasks import WalkForward
+from coadapt_lab.tasks import Task
 
 Policy = Callable[[np.ndarray], np.ndarray]  # observation -> action in [-1, 1]
 
@@ -18,7 +18,7 @@ def run_episode(
     adapter: HardwareAdapter,
     policy: Policy,
     seed: int,
-    task: WalkForward,
+    task: Task,
     purpose: str = "train",
     source: str = "adapter",
 ) -> tuple[Episode | None, bool]:
@@ -48,7 +48,7 @@ def run_episode(
     episode = Episode(
         observations=np.asarray(observations, dtype=np.float32),
         actions=np.asarray(actions, dtype=np.float32),
-        rewards=task.rewards(np.asarray(poses, dtype=np.float64)),
+        rewards=task.rewards(np.asarray(poses, dtype=np.float64), adapter.spec.control_hz),
         terminated=terminated,
         truncated=not terminated,
         base_poses=base_poses,

@@ -1,8 +1,10 @@
-"""Gymnasium environment `coadapt/DaisyHexapod-v0` over the daisy-sim adapter and the task.
+"""Gymnasium environments over the PyBullet simulation of every installed robot and its task:
+`coadapt/DaisyHexapod-v0`, `coadapt/HalfCheetah-v0`, `coadapt/Walker-v0`, `coadapt/Hopper-v0`
+(each description's `[robot] environment`; a lab's own robot gets `coadapt/<name>-v0`).
 
 import gymnasium as gym, coadapt_lab.sim
-env = gym.make("coadapt/DaisyHexapod-v0")
-obs, info = env.reset(seed=0, options={"design": {"front_upper": 0.4}})
+env = gym.make("coadapt/HalfCheetah-v0")
+obs, info = env.reset(seed=0, options={"design": {"bthigh": 1.5}})
 """
 
 from __future__ import annotations
@@ -13,20 +15,22 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
-from coadapt_lab.config import SimConfig
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
+from coadapt_lab.config import SimConfig, make_config
 from coadapt_lab.designs import Design
+from coadapt_lab.errors import LabError
+from coadapt_lab.resources import known_robots
+from coadapt_lab.robot_description import robot_description
 
-ENV_ID = "coadapt/DaisyHexapod-v0"
 
-
-class DaisyHexapodEnv(gym.Env):
-    """Walk forward without turning. `options={"design": {...}}` on reset mounts a new design."""
+class RobotEnv(gym.Env):
+    """The robot's task in simulation, on the robot's own rates and episode length (its
+    description's [defaults.sim]). `options={"design": {...}}` on reset mounts a new design."""
 
     metadata = {"render_modes": []}
 
-    def __init__(self, design: dict[str, float] | None = None, sim: SimConfig | None = None):
-        self.adapter = DaisySimAdapter(sim)
+    def __init__(self, robot: str = "daisy", design: dict[str, float] | None = None, sim: SimConfig | None = None):
+        self.adapter = PyBulletSimAdapter(sim or make_config(robot, 0, "paper").sim, robot)
         space = self.adapter.design_space
         self.design: Design = space.from_mapping(design or {}, base=space.original())
         self.adapter.mount(self.design)
@@ -56,7 +60,7 @@ class DaisyHexapodEnv(gym.Env):
         observation, info = self.adapter.step(np.asarray(action, dtype=np.float64))
         poses = np.stack([self._start_pose, self._last_pose, info["base_pose"]])
         # reward of the last step, measured against the start orientation and heading
-        reward = float(self.adapter.task.rewards(poses)[1])
+        reward = float(self.adapter.task.rewards(poses, self.adapter.spec.control_hz)[1])
         self._last_pose = info["base_pose"]
         self._steps += 1
         truncated = self._steps >= self.adapter.spec.episode_steps
@@ -66,9 +70,20 @@ class DaisyHexapodEnv(gym.Env):
         self.adapter.close()
 
 
+def environment_id(robot: str) -> str:
+    return f"coadapt/{robot_description(robot).environment}"
+
+
 def register() -> None:
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point=DaisyHexapodEnv)
+    """One environment per installed robot description (one that does not parse is left out:
+    `init --robot` reports it)."""
+    for robot in known_robots():
+        try:
+            env_id = environment_id(robot)
+        except LabError:
+            continue
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=RobotEnv, kwargs={"robot": robot})
 
 
 register()

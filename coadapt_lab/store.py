@@ -19,7 +19,7 @@ from sqlite_utils import Migrations
 
 from coadapt_lab.episodes import ARRAY_NAMES, Episode
 from coadapt_lab.errors import NotFound
-from coadapt_lab.tasks import WalkForward, WalkSummary
+from coadapt_lab.tasks import Task, WalkForward, WalkSummary
 
 ORIGINS = ("initial", "exploit", "explore", "manual", "baseline")
 STATUSES = ("proposed", "active", "retired", "abandoned", "infeasible")
@@ -92,7 +92,7 @@ def m001_initial_schema(db: sqlite_utils.Database) -> None:
 WALK_COLUMNS = {name: float for name in WalkSummary._fields} | {"fell": int}
 
 
-def _walk_row(base_poses: np.ndarray | None, task: WalkForward = WalkForward()) -> dict[str, Any]:
+def _walk_row(base_poses: np.ndarray | None, task: Task = WalkForward()) -> dict[str, Any]:
     """The walk figures of an episode as columns (NULL without base poses)."""
     if base_poses is None or len(base_poses) < 2:
         return dict.fromkeys(WALK_COLUMNS)
@@ -270,7 +270,7 @@ class Store:
     def has_episode_hash(self, sha256: str) -> bool:
         return bool(list(self.db.query("select 1 from episodes where sha256 = ?", [sha256])))
 
-    def add_episode(self, design_id: int, episode: Episode, task: WalkForward = WalkForward()) -> int:
+    def add_episode(self, design_id: int, episode: Episode, task: Task = WalkForward()) -> int:
         """Store an episode with its walk figures (falls judged by `task`); returns its id."""
         arrays = episode.arrays()
         layout = {k: {"dtype": str(a.dtype), "shape": list(a.shape)} for k, a in arrays.items()}

@@ -1,4 +1,8 @@
-"""Reward and termination computed from base poses: the same code for the simulation and the robot.
+"""Reward and falls computed from base poses: the same code for the simulation and the robot.
+
+A robot's description names its task (`[task] kind`, hardware/<robot>/robot.toml) and sets its
+parameters; a project's coadapt.toml [task] can change them. Two kinds: `walk-forward` (Daisy)
+and `run-forward` (the paper's planar Half-Cheetah, Walker and Hopper).
 
 The Daisy task (paper appendix): walk forward without turning,
 r = max(Δy, 0) / 0.066 - 0.25 * angle(q0, q), with Δy the step's displacement along the direction
@@ -13,12 +17,16 @@ progress is signed (the paper's max(Δy, 0) pays for rocking back and forth on t
 here, SAC found returns of 12 with no net progress), the turn penalty charges the change of
 heading, not the sway of a walking body, and a step earns progress only while the chassis is off
 the ground (a body sliding on its belly is not walking).
+
+The planar tasks (paper appendix): r = scale * (upright * (max(v, 0) + alive) - pitch_penalty * |pitch|),
+v the step's forward speed (m/s), upright whether the torso is above `min_height` (the
+Half-Cheetah has no such gate, no alive bonus and no pitch penalty: r = max(v / 10, 0)).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -69,33 +77,16 @@ def wrap_angle(angle: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class WalkForward:
-    """Daisy's task, also the [task] section of coadapt.toml. Poses are (x, y, z, qx, qy, qz, qw)."""
+class Task:
+    """What every task shares: falls and the walk figures. Poses are (x, y, z, qx, qy, qz, qw)."""
 
-    step_scale: float = 0.066  # m per control step that earns reward 1 (paper)
-    turn_penalty: float = 0.25  # per rad of rotation from the start orientation (paper)
-    penalise_tilt: bool = False  # true: the paper's whole rotation; false: the change of heading only
-    clip_backward_progress: bool = False  # true: the paper's max(Δy, 0)
-    progress_only_upright: bool = True  # false: the paper's progress on every step
-    # m: a chassis centre this low has the 0.08 m tall chassis's underside within 40 mm of the
-    # ground (it touches at 0.04 m): down, or nearly, counted as a fall
-    fall_height: float = 0.08
+    kind: ClassVar[str]
+    fall_height: float = 0.08  # m: a root this low counts as fallen
     flip_up_z: float = 0.3  # the body counts as flipped when its up axis' z falls below this
 
-    def rewards(self, base_poses: np.ndarray) -> np.ndarray:
-        """(T,) float32 rewards from (T+1, 7) base poses."""
-        poses = np.asarray(base_poses, dtype=np.float64)
-        direction = heading(poses[0, 3:7])
-        progress = np.diff(poses[:, :3], axis=0) @ direction
-        if self.clip_backward_progress:
-            progress = np.maximum(progress, 0.0)
-        if self.progress_only_upright:
-            progress = np.where(poses[1:, 2] >= self.fall_height, progress, np.minimum(progress, 0.0))
-        if self.penalise_tilt:
-            turn = quaternion_angle(poses[0, 3:7], poses[1:, 3:7])
-        else:
-            turn = np.abs(wrap_angle(heading_angles(poses[1:, 3:7]) - heading_angles(poses[0, 3:7])))
-        return (progress / self.step_scale - self.turn_penalty * turn).astype(np.float32)
+    def rewards(self, base_poses: np.ndarray, control_hz: float) -> np.ndarray:
+        """(T,) float32 rewards from (T+1, 7) base poses taken at `control_hz`."""
+        raise NotImplementedError
 
     def flipped(self, base_pose: np.ndarray) -> bool:
         return bool(up_z(base_pose[3:7]) < self.flip_up_z)
@@ -114,3 +105,60 @@ class WalkForward:
             min_height_m=float(heights.min()),
             fell=bool(flipped or heights.min() < self.fall_height),
         )
+
+
+@dataclass(frozen=True)
+class WalkForward(Task):
+    """Daisy's task: walk forward without turning."""
+
+    kind: ClassVar[str] = "walk-forward"
+    step_scale: float = 0.066  # m per control step that earns reward 1 (paper)
+    turn_penalty: float = 0.25  # per rad of rotation from the start orientation (paper)
+    penalise_tilt: bool = False  # true: the paper's whole rotation; false: the change of heading only
+    clip_backward_progress: bool = False  # true: the paper's max(Δy, 0)
+    progress_only_upright: bool = True  # false: the paper's progress on every step (below fall_height)
+
+    def rewards(self, base_poses: np.ndarray, control_hz: float) -> np.ndarray:
+        """(T,) float32 rewards from (T+1, 7) base poses (paid per step, whatever the rate)."""
+        poses = np.asarray(base_poses, dtype=np.float64)
+        direction = heading(poses[0, 3:7])
+        progress = np.diff(poses[:, :3], axis=0) @ direction
+        if self.clip_backward_progress:
+            progress = np.maximum(progress, 0.0)
+        if self.progress_only_upright:
+            progress = np.where(poses[1:, 2] >= self.fall_height, progress, np.minimum(progress, 0.0))
+        if self.penalise_tilt:
+            turn = quaternion_angle(poses[0, 3:7], poses[1:, 3:7])
+        else:
+            turn = np.abs(wrap_angle(heading_angles(poses[1:, 3:7]) - heading_angles(poses[0, 3:7])))
+        return (progress / self.step_scale - self.turn_penalty * turn).astype(np.float32)
+
+
+def pitch_angles(quaternions: np.ndarray) -> np.ndarray:
+    """Pitch (rad, about +y, in (-pi, pi]) of a body that turns about y only, for (..., 4)
+    quaternions: atan2 of the rotation matrix's (0, 2) and (0, 0) entries."""
+    q = np.asarray(quaternions, dtype=np.float64)
+    x, y, z, w = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
+    return np.arctan2(2 * (x * z + y * w), 1 - 2 * (y * y + z * z))
+
+
+@dataclass(frozen=True)
+class RunForward(Task):
+    """The paper's planar tasks: run forward along +x (module docstring)."""
+
+    kind: ClassVar[str] = "run-forward"
+    scale: float = 0.1  # the paper's 1/10
+    alive_bonus: float = 0.0  # paid per step while upright (Walker, Hopper: 1)
+    min_height: float = float("-inf")  # m: the torso must be above this to earn (Walker: 0.8)
+    pitch_penalty: float = 0.0  # per rad of torso pitch (Walker, Hopper: 0.1)
+
+    def rewards(self, base_poses: np.ndarray, control_hz: float) -> np.ndarray:
+        poses = np.asarray(base_poses, dtype=np.float64)
+        speed = np.diff(poses[:, 0]) * control_hz
+        upright = poses[1:, 2] > self.min_height
+        pitch = np.abs(pitch_angles(poses[1:, 3:7]))
+        earned = np.where(upright, np.maximum(speed, 0.0) + self.alive_bonus, 0.0)
+        return (self.scale * (earned - self.pitch_penalty * pitch)).astype(np.float32)
+
+
+TASKS: dict[str, type[Task]] = {task.kind: task for task in (WalkForward, RunForward)}

@@ -51,15 +51,40 @@ def _link_xml(link: Link) -> str:
     return "\n".join(parts)
 
 
+# A planar robot's root hangs from the world by two sliders and a hinge (as PyBullet's MJCF
+# loader builds the planar tasks): load the URDF with a fixed base. The two carriages between
+# them weigh next to nothing.
+PLANAR_JOINTS = (("planar_x", "prismatic", "1 0 0"), ("planar_z", "prismatic", "0 0 1"), ("planar_pitch", "continuous", "0 1 0"))
+_CARRIAGE = (
+    '<inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1e-06"/>'
+    '<inertia ixx="1e-09" ixy="0" ixz="0" iyy="1e-09" iyz="0" izz="1e-09"/></inertial>'
+)
+
+
+def _planar_base(root: str) -> list[str]:
+    links = ["planar_world", "planar_carriage_x", "planar_carriage_xz"]
+    lines = [f'  <link name="{name}">{_CARRIAGE}</link>' for name in links]
+    for (name, kind, axis), parent, child in zip(PLANAR_JOINTS, links, [*links[1:], _urdf_name(root)]):
+        lines.append(
+            f'  <joint name="{name}" type="{kind}"><parent link="{parent}"/><child link={quoteattr(child)}/>'
+            f'{_origin((0.0, 0.0, 0.0))}<axis xyz="{axis}"/>'
+            + ('<limit lower="-1e9" upper="1e9" effort="0" velocity="1e9"/>' if kind == "prismatic" else "")
+            + "</joint>"
+        )
+    return lines
+
+
 def urdf_text(model: RobotModel) -> str:
     lines = ['<?xml version="1.0"?>', f"<robot name={quoteattr(model.robot)}>"]
+    if model.planar:
+        lines += _planar_base(model.description.root)
     lines += [_link_xml(link) for link in model.links]
     for joint in model.joints:
         lines.append(
             f'  <joint name={quoteattr(_urdf_name(joint.name))} type="revolute">'
             f"<parent link={quoteattr(_urdf_name(joint.parent))}/>"
             f"<child link={quoteattr(_urdf_name(joint.child))}/>"
-            f"{_origin(joint.origin_xyz, (0.0, 0.0, joint.origin_yaw))}"
+            f"{_origin(joint.origin_xyz, (0.0, joint.origin_pitch, joint.origin_yaw))}"
             f'<axis xyz="{" ".join(f"{v:.9g}" for v in joint.axis)}"/>'
             f'<limit lower="{joint.lower:.9g}" upper="{joint.upper:.9g}" '
             f'effort="{joint.actuator.effort_limit:.9g}" velocity="{joint.actuator.max_speed:.9g}"/>'

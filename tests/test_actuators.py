@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from coadapt_lab.actuators import PositionActuators
-from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.robot import RobotModel
 
 
@@ -44,7 +44,7 @@ def test_a_target_ramps_towards_a_command_at_the_joint_s_top_speed(actuators):
 
 
 def test_in_the_simulation_joints_stay_near_their_top_speed_and_within_their_torque_limit(space):
-    sim = DaisySimAdapter()
+    sim = PyBulletSimAdapter()
     sim.mount(space.original())
     observation, _ = sim.reset(0)
     rng = np.random.default_rng(0)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.designs import DesignSpace
 from coadapt_lab.gaits import Gait
 from coadapt_lab.robot import RobotModel
@@ -34,7 +34,7 @@ DESIGNS = {
 
 def fingerprint() -> dict:
     found: dict = {}
-    adapter = DaisySimAdapter()
+    adapter = PyBulletSimAdapter()
     try:
         for name, values in DESIGNS.items():
             design = SPACE.from_mapping(values, base=SPACE.original())

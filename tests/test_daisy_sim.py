@@ -6,7 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from coadapt_lab.adapters.checker import check_adapter
-from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.adapters.registry import available_adapters, load_adapter
 from coadapt_lab.config import SimConfig
 from coadapt_lab.designs import DesignSpace
@@ -21,7 +21,7 @@ UPRIGHT_TOLERANCE = 0.1  # rad of roll and pitch
 
 @pytest.fixture(scope="module")
 def sim():
-    adapter = DaisySimAdapter()
+    adapter = PyBulletSimAdapter()
     yield adapter
     adapter.close()
 
@@ -59,7 +59,7 @@ def test_a_scripted_tripod_gait_walks_forward_for_ten_seconds(sim, name):
     design = SPACE.from_mapping(DESIGNS_THAT_WALK[name], base=SPACE.original())
     poses, _, torques = rollout(sim, design, 200, lambda t: Gait.of("daisy").action(t, 20.0))
     assert len(poses) == 201, "terminated while walking"
-    assert sim.task.rewards(poses).sum() > 0
+    assert sim.task.rewards(poses, 20.0).sum() > 0
     assert (poses[-1, :3] - poses[0, :3]) @ heading(poses[0, 3:7]) > 0.3
     assert np.all(np.abs(torques) <= sim.model.effort_limits * (1 + 1e-6))
 
@@ -71,7 +71,7 @@ def test_designs_at_the_bounds_simulate_ten_seconds_without_exploding(corner):
         "high": SPACE.high,
         "mixed": np.where(np.arange(9) % 2, SPACE.low, SPACE.high),
     }
-    sim = DaisySimAdapter(SimConfig(terminate_on_flip=False, terminate_on_chassis_contact=False))
+    sim = PyBulletSimAdapter(SimConfig(terminate_on_flip=False, terminate_on_chassis_contact=False))
     rng = np.random.default_rng(0)
     _, observations, _ = rollout(sim, SPACE.validate(values[corner]), 200, lambda t: rng.uniform(-1, 1, 18))
     sim.close()
@@ -86,7 +86,7 @@ def test_same_seed_design_and_actions_give_the_identical_trajectory():
     design = SPACE.from_mapping({"middle_upper": 0.2}, base=SPACE.original())
     runs = []
     for _ in range(2):
-        sim = DaisySimAdapter()
+        sim = PyBulletSimAdapter()
         runs.append(rollout(sim, design, 40, ACTIONS.__getitem__)[1])
         sim.close()
     assert np.array_equal(runs[0], runs[1])
@@ -110,7 +110,7 @@ def test_model_mass_and_lengths_match_pybullet(sim):
 
 def test_bad_input_gets_a_clear_error(sim):
     sim.close()
-    fresh = DaisySimAdapter()
+    fresh = PyBulletSimAdapter()
     with pytest.raises(AdapterError, match="before mount"):
         fresh.reset(0)
     fresh.mount(SPACE.original())

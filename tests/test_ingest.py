@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from conftest import assert_user_error, configure, run_cli, spawn_cli
 
-from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.episode_file import write_episode_file
 from coadapt_lab.episodes import Episode
 from coadapt_lab.ingest import import_files, run_trials, write_template
@@ -42,7 +42,7 @@ def lab(project):
 
 
 def trials(project, n):
-    adapter = DaisySimAdapter(project.config.sim)
+    adapter = PyBulletSimAdapter(project.config.sim)
     try:
         return run_trials(project, adapter, "daisy-sim", n)
     finally:
@@ -118,7 +118,7 @@ def test_an_imported_file_is_stored_with_rewards_from_its_base_poses(lab, tmp_pa
     report = import_files(lab, [write_file(tmp_path / "a.npz", episode)], train=False)
     assert len(report.imported) == 1 and not report.rejected
     stored = lab.store.episode(report.imported[0][1])
-    expected = WalkForward().rewards(episode.base_poses.astype(np.float64))
+    expected = WalkForward().rewards(episode.base_poses.astype(np.float64), 20.0)
     assert np.allclose(stored.rewards, expected) and stored.episode_return > 0
     assert stored.source == "file:a.npz"
     again = import_files(lab, [tmp_path], train=False)
@@ -316,7 +316,7 @@ def test_the_exported_onnx_policy_reproduces_the_torch_policy(lab, tmp_path):
     assert len(description["input"]["layout"]) == 43 and description["output"]["unit"] == "rad"
     with open_project(lab.root) as project:
         learner = Learner.open(project)
-        model = DaisySimAdapter(project.config.sim)
+        model = PyBulletSimAdapter(project.config.sim)
         observations = np.random.default_rng(0).normal(size=(64, 43)).astype(np.float32)
         scaled = learner.scaled_design(1)
         with torch.no_grad():

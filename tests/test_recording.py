@@ -9,7 +9,7 @@ import pytest
 from conftest import assert_user_error, run_cli
 from test_ingest import episode_arrays, small, write_file
 
-from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.ingest import import_files, store_episode
 from coadapt_lab.project import start_design
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
@@ -51,7 +51,7 @@ def lab(project):
 
 
 def simulated_episode(project):
-    adapter = DaisySimAdapter(project.config.sim)
+    adapter = PyBulletSimAdapter(project.config.sim)
     adapter.mount(project.design_space.original())
     rng = np.random.default_rng(0)
     episode, _ = run_episode(adapter, lambda obs: rng.uniform(-0.3, 0.3, 18), 0, WalkForward())

@@ -4,7 +4,7 @@ tripod, judged quasi-statically from the robot model (and held against the simul
 import numpy as np
 import pytest
 
-from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.gaits import Gait
 from coadapt_lab.support import SupportOracle, check_support
 
@@ -47,7 +47,7 @@ def test_long_upper_segments_sag_the_chassis_below_the_clearance(space):
 def test_the_quasi_static_loads_agree_with_the_simulation_holding_a_tripod(space, value):
     design = lengths(space, value)
     predicted = 1 - check_support(design, "daisy", CLEARANCE).torque_margin
-    sim = DaisySimAdapter()
+    sim = PyBulletSimAdapter()
     sim.mount(design)
     sim.reset(0)
     for _ in range(20):

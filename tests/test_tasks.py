@@ -22,26 +22,26 @@ def poses_along_x(xs, z=UPRIGHT, yaw=0.0):
 
 def test_signed_progress_pays_nothing_for_rocking_back_and_forth():
     rocking = poses_along_x([0.0, 0.02, 0.0, 0.02, 0.0])
-    assert WalkForward().rewards(rocking).sum() == pytest.approx(0.0, abs=1e-6)
+    assert WalkForward().rewards(rocking, 20.0).sum() == pytest.approx(0.0, abs=1e-6)
     paper = WalkForward(clip_backward_progress=True, progress_only_upright=False)
-    assert paper.rewards(rocking).sum() == pytest.approx(2 * 0.02 / 0.066, rel=1e-5)
+    assert paper.rewards(rocking, 20.0).sum() == pytest.approx(2 * 0.02 / 0.066, rel=1e-5)
 
 
 def test_walking_one_metre_earns_its_distance_over_the_step_scale():
     walk = poses_along_x(np.linspace(0.0, 1.0, 201))
-    assert WalkForward().rewards(walk).sum() == pytest.approx(1.0 / 0.066, rel=1e-5)
+    assert WalkForward().rewards(walk, 20.0).sum() == pytest.approx(1.0 / 0.066, rel=1e-5)
 
 
 def test_a_body_on_its_belly_earns_no_forward_progress_but_is_charged_for_going_back():
     sliding = poses_along_x(np.linspace(0.0, 0.5, 11), z=0.05)
-    assert WalkForward().rewards(sliding).sum() == pytest.approx(0.0, abs=1e-6)
+    assert WalkForward().rewards(sliding, 20.0).sum() == pytest.approx(0.0, abs=1e-6)
     back = poses_along_x(np.linspace(0.0, -0.5, 11), z=0.05)
-    assert WalkForward().rewards(back).sum() == pytest.approx(-0.5 / 0.066, rel=1e-5)
+    assert WalkForward().rewards(back, 20.0).sum() == pytest.approx(-0.5 / 0.066, rel=1e-5)
 
 
 def test_the_turn_penalty_charges_every_step_away_from_the_start_orientation():
     turned = poses_along_x(np.zeros(11), yaw=np.r_[0.0, np.full(10, 0.2)])
-    assert WalkForward().rewards(turned).sum() == pytest.approx(-0.25 * 0.2 * 10, rel=1e-4)
+    assert WalkForward().rewards(turned, 20.0).sum() == pytest.approx(-0.25 * 0.2 * 10, rel=1e-4)
 
 
 def test_the_summary_reports_distance_heading_heights_and_a_fall():

@@ -5,7 +5,7 @@ curve is bench/learn_to_walk.py; this is the budget CI can afford.)"""
 import numpy as np
 from conftest import configure
 
-from coadapt_lab.adapters.daisy_sim import DaisySimAdapter
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.ingest import run_trials
 from coadapt_lab.project import init_project, start_design
 from coadapt_lab.rollout import run_episode
@@ -18,7 +18,7 @@ def test_after_a_few_trained_episodes_the_evaluation_policy_stands_and_beats_sta
     with init_project(tmp_path / "lab", robot="daisy", seed=0, preset="paper") as project:
         project = configure(project, schedule__eval_every=N_EPISODES)
         start_design(project, project.design_space.original().as_dict(), "initial")
-        adapter = DaisySimAdapter(project.config.sim)
+        adapter = PyBulletSimAdapter(project.config.sim)
         adapter.mount(project.design_space.original())
         with project.lock():
             report = run_trials(project, adapter, "daisy-sim", N_EPISODES)

@@ -10,7 +10,11 @@ from typing import Any
 from coadapt_lab.errors import AdapterError
 
 GROUP = "coadapt_lab.adapters"
-BUILT_IN = {"daisy-sim": "coadapt_lab.adapters.daisy_sim:DaisySimAdapter"}
+# "daisy-sim" is the name projects made before robots were data know the simulation by
+BUILT_IN = {
+    "pybullet-sim": "coadapt_lab.adapters.pybullet_sim:PyBulletSimAdapter",
+    "daisy-sim": "coadapt_lab.adapters.pybullet_sim:PyBulletSimAdapter",
+}
 
 
 def available_adapters() -> dict[str, str]:

@@ -10,15 +10,16 @@ import numpy as np
 
 from coadapt_lab.adapters.checker import check_adapter
 from coadapt_lab.adapters.registry import open_adapter
-from coadapt_lab.config import SimConfig
+from coadapt_lab.config import make_config
 from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import LabError
 from coadapt_lab.gaits import Gait
-from coadapt_lab.tasks import WalkForward, heading
+from coadapt_lab.tasks import heading
 
 
 def main(name: str, robot: str = "daisy") -> None:
-    adapter = open_adapter(name, robot, SimConfig())
+    config = make_config(robot, 0, "paper")  # the robot's own rates and episode length
+    adapter = open_adapter(name, robot, config.sim)
     design = DesignSpace.for_robot(robot).original()
     gait = Gait.of(robot)
     check_adapter(adapter, design)
@@ -35,13 +36,13 @@ def main(name: str, robot: str = "daisy") -> None:
     forward = (track[-1, :3] - track[0, :3]) @ heading(track[0, 3:7])
     print(
         f"{name}: conformance check passed; scripted gait on the stock {robot}: "
-        f"{len(track) - 1} steps, {forward:.2f} m forward, return {WalkForward().rewards(track).sum():.1f}"
+        f"{len(track) - 1} steps, {forward:.2f} m forward, return {config.task.rewards(track, adapter.spec.control_hz).sum():.1f}"
     )
 
 
 if __name__ == "__main__":
     try:
-        main(*(sys.argv[1:3] or ["daisy-sim"]))
+        main(*(sys.argv[1:3] or ["pybullet-sim"]))
     except LabError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(1)

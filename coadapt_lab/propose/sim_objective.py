@@ -10,7 +10,7 @@ from coadapt_lab.adapters.base import HardwareAdapter
 from coadapt_lab.designs import DesignSpace
 from coadapt_lab.learn.agent import CoadaptationAgent
 from coadapt_lab.rollout import run_episode
-from coadapt_lab.tasks import WalkForward
+from coadapt_lab.tasks import Task
 
 
 class SimObjective:
@@ -19,7 +19,7 @@ class SimObjective:
         adapter: HardwareAdapter,
         agent: CoadaptationAgent,
         space: DesignSpace,
-        task: WalkForward,
+        task: Task,
         seed: int,
     ):
         self.adapter, self.agent, self.space, self.task, self.seed = adapter, agent, space, task, seed

@@ -1,6 +1,8 @@
-"""The simulated HEBI Daisy hexapod: PyBullet in DIRECT mode, one private physics client each.
+"""Any described robot simulated in PyBullet (DIRECT mode, one private physics client each): the
+HEBI Daisy hexapod, the paper's planar Half-Cheetah, Walker and Hopper, a lab's own robot.
 
-Physics at 240 Hz, position commands at 20 Hz (both configurable). Actions in [-1, 1] map to joint
+The body comes from the robot model's URDF; a planar robot's root hangs from the world by two
+sliders and a hinge (urdf.py), a floating one is free. Physics at 240 Hz, position commands at 20 Hz (both configurable). Actions in [-1, 1] map to joint
 targets through the robot model (0 = stand pose). Every physics step applies the torque of each
 joint's position controller (`coadapt_lab.actuators`: HEBI's gains, output limits and the motors'
 torque-speed line), with the target rate-limited to the joint's top speed; limits are never raised
@@ -23,8 +25,8 @@ from coadapt_lab.config import SimConfig
 from coadapt_lab.designs import Design, DesignSpace
 from coadapt_lab.errors import AdapterError
 from coadapt_lab.robot import RobotModel
-from coadapt_lab.tasks import WalkForward
-from coadapt_lab.urdf import urdf_path
+from coadapt_lab.robot_description import robot_description
+from coadapt_lab.urdf import PLANAR_JOINTS, urdf_path
 
 
 @contextmanager
@@ -50,13 +52,13 @@ GRAVITY = 9.81  # m/s^2
 FOOT_FRICTION = 1.0  # rubber on floor
 
 
-class DaisySimAdapter:
-    """HardwareAdapter for the simulated Daisy; also the engine of the Gymnasium environment."""
+class PyBulletSimAdapter:
+    """HardwareAdapter for a simulated robot; also the engine of the Gymnasium environments."""
 
     def __init__(self, sim: SimConfig | None = None, robot: str = "daisy"):
         self.config = sim or SimConfig()
         self.robot = robot
-        self.task = WalkForward()
+        self.task = robot_description(robot).task
         self.design_space = DesignSpace.for_robot(robot)
         self.n_substeps = max(1, round(self.config.physics_hz / self.config.control_hz))
         original = RobotModel(self.design_space.original(), robot)
@@ -92,12 +94,16 @@ class DaisySimAdapter:
         p.changeDynamics(self._plane, -1, lateralFriction=FOOT_FRICTION)
         self._body = p.loadURDF(
             str(urdf_path(self.model)),
-            basePosition=[0, 0, 1],
+            basePosition=[0, 0, 0 if self.model.planar else 1],
             flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+            useFixedBase=self.model.planar,
         )
-        n = p.getNumJoints(self._body)
-        assert n == self.model.n_joints, "URDF and model disagree on the joints"
-        for j, joint in enumerate(self.model.joints):
+        index = {p.getJointInfo(self._body, j)[1].decode(): j for j in range(p.getNumJoints(self._body))}
+        self._joint_ids = [index[name.replace("/", "_")] for name in self.model.joint_names]
+        # a planar root is the child of the last planar joint; a floating one is the base (-1)
+        self._planar_ids = [index[name] for name, _, _ in PLANAR_JOINTS] if self.model.planar else []
+        self._root = self._planar_ids[-1] if self.model.planar else -1
+        for j, joint in zip(self._joint_ids, self.model.joints):
             p.changeDynamics(
                 self._body,
                 j,
@@ -108,9 +114,10 @@ class DaisySimAdapter:
                 jointLowerLimit=joint.lower,
                 jointUpperLimit=joint.upper,
             )
-        self._joint_ids = list(range(n))
-        # PyBullet's own joint motors off: the actuator model applies every torque itself
-        p.setJointMotorControlArray(self._body, self._joint_ids, pybullet.VELOCITY_CONTROL, forces=[0.0] * n)
+        # PyBullet's own joint motors off (the planar root's too): the actuator model applies
+        # every torque itself
+        free = self._joint_ids + self._planar_ids
+        p.setJointMotorControlArray(self._body, free, pybullet.VELOCITY_CONTROL, forces=[0.0] * len(free))
         self._ready = False
 
     def close(self) -> None:
@@ -128,15 +135,19 @@ class DaisySimAdapter:
     def reset(self, seed: int) -> tuple[np.ndarray, dict[str, Any]]:
         """Randomised start state from `seed`: joint noise, a small drop, yaw noise."""
         if self.model is None:
-            raise AdapterError("daisy-sim: reset() before mount(design)")
+            raise AdapterError(f"{self.robot} simulation: reset() before mount(design)")
         rng = np.random.default_rng(seed)
         p, model, cfg = self._client, self.model, self.config
         noise = rng.uniform(-cfg.start_joint_noise, cfg.start_joint_noise, model.n_joints)
         start = np.clip(model.stand_pose + noise, model.lower_limits, model.upper_limits)
-        yaw = rng.uniform(-cfg.start_yaw_noise, cfg.start_yaw_noise)
         height = model.standing_height() + cfg.start_drop_height
-        p.resetBasePositionAndOrientation(self._body, [0, 0, height], p.getQuaternionFromEuler([0, 0, yaw]))
-        p.resetBaseVelocity(self._body, [0, 0, 0], [0, 0, 0])
+        if model.planar:  # x, z and pitch: it cannot turn
+            for j, q in zip(self._planar_ids, (0.0, height, 0.0)):
+                p.resetJointState(self._body, j, q, 0.0)
+        else:
+            yaw = rng.uniform(-cfg.start_yaw_noise, cfg.start_yaw_noise)
+            p.resetBasePositionAndOrientation(self._body, [0, 0, height], p.getQuaternionFromEuler([0, 0, yaw]))
+            p.resetBaseVelocity(self._body, [0, 0, 0], [0, 0, 0])
         for j, q in zip(self._joint_ids, start):
             p.resetJointState(self._body, j, float(q), 0.0)
         self._targets = start.copy()
@@ -146,12 +157,14 @@ class DaisySimAdapter:
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         if not self._ready or self.model is None:
-            raise AdapterError("daisy-sim: step() before reset()")
+            raise AdapterError(f"{self.robot} simulation: step() before reset()")
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (self.spec.n_act,):
-            raise AdapterError(f"daisy-sim: action must have shape ({self.spec.n_act},), got {action.shape}")
+            raise AdapterError(
+                f"{self.robot} simulation: action must have shape ({self.spec.n_act},), got {action.shape}"
+            )
         if not np.all(np.isfinite(action)):
-            raise AdapterError("daisy-sim: action contains NaN or inf")
+            raise AdapterError(f"{self.robot} simulation: action contains NaN or inf")
         n_clipped = int(np.count_nonzero(np.abs(action) > 1.0))
         commanded = self.model.action_to_positions(action)
         dt = 1.0 / self.config.physics_hz
@@ -181,16 +194,18 @@ class DaisySimAdapter:
         states = p.getJointStates(self._body, self._joint_ids)
         positions = np.array([s[0] for s in states])
         velocities = np.array([s[1] for s in states])
-        position, orientation = p.getBasePositionAndOrientation(self._body)
-        linear, _ = p.getBaseVelocity(self._body)
+        position, orientation, linear, angular = self._root_state()
         rotation = np.array(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
         vx, vy, vz = rotation.T @ np.asarray(linear)
         roll, pitch, yaw = p.getEulerFromQuaternion(orientation)
-        base = {"vx": vx, "vy": vy, "vz": vz, "roll": roll, "pitch": pitch, "yaw": yaw, "height": position[2]}
+        base = {
+            "vx": vx, "vy": vy, "vz": vz, "roll": roll, "pitch": pitch, "yaw": yaw, "height": position[2],
+            "forward_speed": linear[0], "vertical_speed": linear[2], "pitch_rate": angular[1],
+        }  # fmt: skip
         base_values = [base[name] for name in self.model.description.observation_base]
         observation = np.concatenate([positions, velocities, base_values]).astype(np.float32)
         base_pose = np.array([*position, *orientation])
-        chassis_contact = bool(p.getContactPoints(self._body, self._plane, -1, -1))
+        chassis_contact = bool(p.getContactPoints(self._body, self._plane, self._root, -1))
         flipped = self.task.flipped(base_pose)
         terminated = (self.config.terminate_on_flip and flipped) or (
             self.config.terminate_on_chassis_contact and chassis_contact
@@ -205,22 +220,31 @@ class DaisySimAdapter:
         }
         return observation, info
 
+    def _root_state(self) -> tuple[Any, Any, Any, Any]:
+        """The root link's world position, orientation (x, y, z, w), linear and angular velocity."""
+        p = self._client
+        if self._root == -1:
+            return (*p.getBasePositionAndOrientation(self._body), *p.getBaseVelocity(self._body))
+        state = p.getLinkState(self._body, self._root, computeLinkVelocity=1)
+        return state[4], state[5], state[6], state[7]
+
     # model queries used by tests and recordings --------------------------------------------
     def link_world_frames(self) -> dict[str, np.ndarray]:
         """World 4x4 transform of every URDF link frame as PyBullet reports it."""
         assert self.model is not None
         p = self._client
         frames = {}
-        position, orientation = p.getBasePositionAndOrientation(self._body)
+        position, orientation, _, _ = self._root_state()
         frames[self.model.description.root] = _pose_matrix(position, orientation, p)
-        for j, joint in enumerate(self.model.joints):
+        for j, joint in zip(self._joint_ids, self.model.joints):
             state = p.getLinkState(self._body, j, computeForwardKinematics=True)
             frames[joint.child] = _pose_matrix(state[4], state[5], p)
         return frames
 
     def total_mass(self) -> float:
+        """The robot's mass as PyBullet has it (a planar root's carriages left out)."""
         p = self._client
-        return sum(p.getDynamicsInfo(self._body, j)[0] for j in range(-1, p.getNumJoints(self._body)))
+        return sum(p.getDynamicsInfo(self._body, j)[0] for j in [self._root, *self._joint_ids])
 
 
 def _pose_matrix(position: Any, orientation: Any, p: Any) -> np.ndarray:
