@@ -19,6 +19,7 @@ from rich.table import Table
 
 from coadapt_lab import __version__
 from coadapt_lab.errors import InvalidDesign, LabError
+from coadapt_lab.robot_description import RobotDescription
 
 app = typer.Typer(
     name="coadapt-lab",
@@ -384,7 +385,7 @@ def next_design(
     if as_json:
         print_json(report)
         return
-    _print_proposal(report)
+    _print_proposal(report, opened.description)
 
 
 def _choice(option: str, value: str, allowed: tuple[str, ...]) -> str:
@@ -397,7 +398,7 @@ def _objective(value: float | None) -> str:
     return "-" if value is None else f"{value:.3f}"
 
 
-def _print_proposal(report: dict[str, Any]) -> None:
+def _print_proposal(report: dict[str, Any], description: RobotDescription) -> None:
     verb = (
         "is still the proposal (no episodes yet; --replace for a new one)" if report["reused"] else "proposed"
     )
@@ -421,7 +422,10 @@ def _print_proposal(report: dict[str, Any]) -> None:
         out.print(f"snapping to buildable values cost {report['snapping_loss']:.4f} of the objective")
     if not report["reused"]:
         out.print(f"search took {report['seconds']:.1f} s")
-    err.print(f"Next: coadapt-lab export-parts {report['design_id']}, build it, then ingest-episodes")
+    if description.fabricated:
+        err.print(f"Next: coadapt-lab export-parts {report['design_id']}, build it, then ingest-episodes")
+    else:  # a simulated-only robot
+        err.print(f"Next: coadapt-lab ingest-episodes --adapter {description.simulation}")
 
 
 @app.command("export-parts")

@@ -171,7 +171,9 @@ def make_config(robot: str, seed: int, preset: str) -> Config:
                 f"project and task ({', '.join(n for n in sections if n not in ('project', 'task'))})"
             )
         section = getattr(config, name)
-        config = replace(config, **{name: replace(section, **_typed(section, values, f"{defaults.path}: defaults.{name}"))})
+        config = replace(
+            config, **{name: replace(section, **_typed(section, values, f"{defaults.path}: defaults.{name}"))}
+        )
     if preset == "quick":
         for section, values in _QUICK_OVERRIDES.items():
             config = replace(config, **{section: replace(getattr(config, section), **values)})
@@ -310,7 +312,9 @@ def parse_config(text: str, path: Path) -> Config:
 def _project_robot(raw: dict[str, Any], text: str, path: Path) -> str:
     robot = raw.get("project", {}).get("robot", ProjectSection.robot)
     if not isinstance(robot, str):
-        raise ConfigError(f"{path}:{_line_of(text, 'project', 'robot')}: project.robot = {robot!r}: expected a string")
+        raise ConfigError(
+            f"{path}:{_line_of(text, 'project', 'robot')}: project.robot = {robot!r}: expected a string"
+        )
     return robot
 
 

@@ -198,6 +198,12 @@ def design_parts(design: Design, robot: str, template: SegmentTemplate, mode: st
     plane), so Daisy's quantities are 2 each. A link's tube and foot come from its parts."""
     if mode not in MODES:
         raise LabError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
+    description = RobotModel(design, robot).description
+    if not description.fabricated:
+        raise LabError(
+            f"robot {robot} has no fabricated links ({description.path} marks none `fabricated = true`): "
+            "nothing to export"
+        )
     model = RobotModel(design, robot)
     same_part: dict[tuple[str, str], list[str]] = {}  # (group, link in the limb) -> links
     for spec in model.description.links:

@@ -21,7 +21,8 @@ class Gait:
         limb_index = {limb.name: i for i, limb in enumerate(description.limbs)}
         # the limbs of each group (a group of a robot without limbs names joints)
         self.groups = tuple(
-            tuple(limb_index[name] for name in group if name in limb_index) for group in description.gait.groups
+            tuple(limb_index[name] for name in group if name in limb_index)
+            for group in description.gait.groups
         )
         self.n_act = len(description.joints)
         # per group, its joints (or its limbs' joints), their (swing, lift, press) amplitudes and

@@ -75,7 +75,7 @@ def run_coadaptation(
                     record_proposals(project)
             say(f"{row.label}: {row.origin} ({row.proposer.get('strategy', row.origin)})")
             parts_dir = project.parts_dir / row.label
-            if not parts_dir.is_dir():
+            if project.description.fabricated and not parts_dir.is_dir():
                 write_parts(
                     project.design_space.from_mapping(row.params), row.label, config.project.robot, parts_dir
                 )

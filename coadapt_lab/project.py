@@ -21,7 +21,7 @@ from coadapt_lab.config import Config, make_config, read_config, to_toml
 from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import ProjectExists, ProjectLocked, ProjectNotFound
 from coadapt_lab.files import atomic_write_bytes
-from coadapt_lab.robot_description import robot_description
+from coadapt_lab.robot_description import RobotDescription, robot_description
 from coadapt_lab.store import Store
 
 CONFIG_NAME = "coadapt.toml"
@@ -62,6 +62,10 @@ class Project:
         self.config: Config = read_config(root / CONFIG_NAME)
         self.design_space = DesignSpace.for_robot(self.config.project.robot)
         self.store = Store(root / DB_NAME)
+
+    @property
+    def description(self) -> RobotDescription:
+        return robot_description(self.config.project.robot)
 
     # paths -------------------------------------------------------------------------------
     @property

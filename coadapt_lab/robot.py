@@ -164,7 +164,9 @@ def _capsule(part: PartSpec, length: float) -> tuple[list[Shape], list[tuple[flo
     centre = start + 0.5 * length * direction
     ends = (start, start + length * direction)
     shapes = [Shape("cylinder", tuple(float(v) for v in centre), (radius, length), part.rpy, part.collides)]
-    shapes += [Shape("sphere", tuple(float(v) for v in end), (radius,), collides=part.collides) for end in ends]
+    shapes += [
+        Shape("sphere", tuple(float(v) for v in end), (radius,), collides=part.collides) for end in ends
+    ]
     inertia = rotation @ _cylinder_x_inertia(m_cylinder, radius, length) @ rotation.T
     masses = [(m_cylinder, centre, inertia)] + [(m_cap, end, _sphere_inertia(m_cap, radius)) for end in ends]
     return shapes, masses
@@ -372,7 +374,12 @@ class RobotModel:
         if self.contact_points:
             lowest = min(frames[name][2, 3] - radius for name, (_, _, radius) in self.contact_points.items())
             return max(-lowest, 0.5 * self.chassis_size[2])
-        return -min(_lowest_point(frames[link.name], shape) for link in self.links for shape in link.shapes if shape.collides)
+        return -min(
+            _lowest_point(frames[link.name], shape)
+            for link in self.links
+            for shape in link.shapes
+            if shape.collides
+        )
 
 
 def _lowest_point(frame: np.ndarray, shape: Shape) -> float:

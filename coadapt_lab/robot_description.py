@@ -156,6 +156,11 @@ class RobotDescription:
     defaults: Defaults
 
     @property
+    def fabricated(self) -> bool:
+        """Whether the workshop makes any of its links (a simulated-only robot has none)."""
+        return any(link.fabricated for link in self.links)
+
+    @property
     def stands_on_feet(self) -> bool:
         """A floating body on limbs with feet: what the support check (support.py) can judge."""
         feet = {link.limb for link in self.links if any(p.name == "foot" for p in link.parts)}
@@ -378,7 +383,9 @@ class _Parser:
 
     def _defaults(self) -> Defaults:
         reader = self.top.child(self.top.get("defaults", {}), "defaults")
-        sections = {name: dict(reader.child(table, f"defaults.{name}").table) for name, table in reader.table.items()}
+        sections = {
+            name: dict(reader.child(table, f"defaults.{name}").table) for name, table in reader.table.items()
+        }
         return Defaults(sections, self.path)
 
     def _observation_base(self) -> tuple[str, ...]:
@@ -396,8 +403,12 @@ class _Parser:
                 model=name,
                 **{
                     # a simulated motor may be massless and drawn nowhere
-                    key: a.number(key, 0.0 if key in ("mass", "radius", "length") else ..., low=0.0,
-                                  positive=key not in ("damping", "mass", "radius", "length"))
+                    key: a.number(
+                        key,
+                        0.0 if key in ("mass", "radius", "length") else ...,
+                        low=0.0,
+                        positive=key not in ("damping", "mass", "radius", "length"),
+                    )
                     for key in (
                         "mass",
                         "peak_torque",
@@ -527,7 +538,9 @@ class _Parser:
         for item in reader.get("sets"):
             element, _, attribute = str(item).rpartition(".")
             if attribute not in DESIGN_ATTRIBUTES or not element:
-                raise reader.fail("sets", "a list of 'LINK.length', 'LINK.PART.length' or 'JOINT.offset' targets")
+                raise reader.fail(
+                    "sets", "a list of 'LINK.length', 'LINK.PART.length' or 'JOINT.offset' targets"
+                )
             targets.append(DesignTarget(element, attribute, scale))
         if not targets:
             raise reader.fail("sets", "at least one 'LINK.length' or 'JOINT.offset' target")
@@ -569,7 +582,9 @@ class _Parser:
 
     def _check_parameters(self, d: RobotDescription) -> None:
         links = {link.name for link in d.links}
-        links |= {f"{link.name}.{p.name}" for link in d.links for p in link.parts if p.shape == "capsule" and p.name}
+        links |= {
+            f"{link.name}.{p.name}" for link in d.links for p in link.parts if p.shape == "capsule" and p.name
+        }
         joints = {joint.name for joint in d.joints}
         set_lengths = set()
         for parameter in d.parameters:

@@ -29,7 +29,9 @@ class RobotEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, robot: str = "daisy", design: dict[str, float] | None = None, sim: SimConfig | None = None):
+    def __init__(
+        self, robot: str = "daisy", design: dict[str, float] | None = None, sim: SimConfig | None = None
+    ):
         self.adapter = PyBulletSimAdapter(sim or make_config(robot, 0, "paper").sim, robot)
         space = self.adapter.design_space
         self.design: Design = space.from_mapping(design or {}, base=space.original())

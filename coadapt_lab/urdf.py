@@ -54,7 +54,11 @@ def _link_xml(link: Link) -> str:
 # A planar robot's root hangs from the world by two sliders and a hinge (as PyBullet's MJCF
 # loader builds the planar tasks): load the URDF with a fixed base. The two carriages between
 # them weigh next to nothing.
-PLANAR_JOINTS = (("planar_x", "prismatic", "1 0 0"), ("planar_z", "prismatic", "0 0 1"), ("planar_pitch", "continuous", "0 1 0"))
+PLANAR_JOINTS = (
+    ("planar_x", "prismatic", "1 0 0"),
+    ("planar_z", "prismatic", "0 0 1"),
+    ("planar_pitch", "continuous", "0 1 0"),
+)
 _CARRIAGE = (
     '<inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="1e-06"/>'
     '<inertia ixx="1e-09" ixy="0" ixz="0" iyy="1e-09" iyz="0" izz="1e-09"/></inertial>'

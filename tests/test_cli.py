@@ -162,7 +162,11 @@ def test_train_catches_up_on_stored_episodes(tmp_path):
 
 def test_adapters_lists_the_built_in_simulation():
     result = run_cli("adapters", "--json")
-    assert json.loads(result.stdout)["daisy-sim"] == "coadapt_lab.adapters.pybullet_sim:PyBulletSimAdapter"
+    found = json.loads(result.stdout)
+    # the one PyBullet adapter, also under the name projects made before robots were data use
+    assert (
+        found["pybullet-sim"] == found["daisy-sim"] == "coadapt_lab.adapters.pybullet_sim:PyBulletSimAdapter"
+    )
 
 
 def _evaluation(forward, height, steps=200):

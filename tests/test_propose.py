@@ -310,7 +310,7 @@ def test_the_sim_baseline_scores_candidates_by_rollouts_in_the_simulation(traine
     proposal = propose_next(project, ProposalOptions("sim", "pso", "random", fixed=HELD))
     details = proposal.row.proposer
     assert proposal.row.origin == "exploit" and details["strategy"] == "sim"
-    assert details["adapter"] == "daisy-sim" and len(details["history"]) == 1
+    assert details["adapter"] == "pybullet-sim" and len(details["history"]) == 1
     assert np.isfinite(proposal.row.predicted_objective)
 
 

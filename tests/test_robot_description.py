@@ -198,7 +198,15 @@ def test_adding_a_robot_is_a_data_only_change(tmp_path):
     proposed = run_cli("next-design", "-p", str(lab), "--json", "--no-record", env=env)
     assert proposed.returncode == 0, proposed.stderr
     ran = run_cli(
-        "ingest-episodes", "-p", str(lab), "--adapter", "pybullet-sim", "--episodes", "1", "--no-record", env=env
+        "ingest-episodes",
+        "-p",
+        str(lab),
+        "--adapter",
+        "pybullet-sim",
+        "--episodes",
+        "1",
+        "--no-record",
+        env=env,
     )
     assert ran.returncode == 0, ran.stderr
     status = json.loads(run_cli("status", "-p", str(lab), "--json", env=env).stdout)

@@ -146,7 +146,9 @@ class PyBulletSimAdapter:
                 p.resetJointState(self._body, j, q, 0.0)
         else:
             yaw = rng.uniform(-cfg.start_yaw_noise, cfg.start_yaw_noise)
-            p.resetBasePositionAndOrientation(self._body, [0, 0, height], p.getQuaternionFromEuler([0, 0, yaw]))
+            p.resetBasePositionAndOrientation(
+                self._body, [0, 0, height], p.getQuaternionFromEuler([0, 0, yaw])
+            )
             p.resetBaseVelocity(self._body, [0, 0, 0], [0, 0, 0])
         for j, q in zip(self._joint_ids, start):
             p.resetJointState(self._body, j, float(q), 0.0)

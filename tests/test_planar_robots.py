@@ -1,0 +1,193 @@
+"""The paper's three planar tasks (Half-Cheetah, Walker, Hopper) as robot descriptions: their
+numbers against the paper and PyBullet's own MJCF models, their behaviour in the simulation,
+their Gymnasium environments and the whole loop on each."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import gymnasium as gym
+import numpy as np
+import pybullet
+import pybullet_data
+import pytest
+import yourdfpy
+from gymnasium.utils.env_checker import check_env
+
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter, silenced
+from coadapt_lab.config import make_config
+from coadapt_lab.designs import DesignSpace
+from coadapt_lab.gaits import Gait
+from coadapt_lab.robot import RobotModel
+from coadapt_lab.sim import environment_id
+from coadapt_lab.tasks import RunForward
+from coadapt_lab.urdf import urdf_path
+from tests.conftest import run_cli
+
+# robot -> (states, actions, design dimensions) and the design's nominal lengths: the paper's appendix
+PAPER = {
+    "half-cheetah": ((17, 6, 6), (0.29, 0.3, 0.188, 0.29, 0.3, 0.188), (0.8, 2.0)),
+    "walker": ((17, 6, 6), (0.45, 0.5, 0.2, 0.45, 0.5, 0.2), (0.5, 1.5)),
+    "hopper": ((13, 4, 5), (0.7, 0.15, 0.33, 0.32, 0.25), (0.5, 2.0)),
+}
+ROBOTS = tuple(PAPER)
+MJCF = {"half-cheetah": "half_cheetah.xml", "walker": "walker2d.xml", "hopper": "hopper.xml"}
+
+
+def _adapter(robot: str) -> PyBulletSimAdapter:
+    adapter = PyBulletSimAdapter(make_config(robot, 0, "paper").sim, robot)
+    adapter.mount(adapter.design_space.original())
+    return adapter
+
+
+def _roll(adapter: PyBulletSimAdapter, actions, steps: int) -> np.ndarray:
+    """(steps + 1, 7) base poses of one episode from seed 0."""
+    _, info = adapter.reset(0)
+    poses = [info["base_pose"]]
+    for t in range(steps):
+        _, info = adapter.step(actions(t))
+        poses.append(info["base_pose"])
+    return np.array(poses)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_the_description_has_the_papers_dimensions_and_design(robot):
+    (n_obs, n_act, n_design), lengths, (low, high) = PAPER[robot]
+    adapter = PyBulletSimAdapter(make_config(robot, 0, "paper").sim, robot)
+    space = DesignSpace.for_robot(robot)
+    assert (adapter.spec.n_obs, adapter.spec.n_act, space.dim) == (n_obs, n_act, n_design)
+    assert [p.unit for p in space.parameters] == ["×"] * n_design
+    assert [t.scale for targets in space.targets for t in targets] == list(lengths)
+    if robot == "hopper":  # the nose has its own bounds
+        assert (space.low[0], space.high[0]) == (0.5, 4.0)
+        assert np.all(space.low[1:] == low) and np.all(space.high[1:] == high)
+    else:
+        assert np.all(space.low == low) and np.all(space.high == high)
+    # a factor scales exactly the segment it names
+    model = RobotModel(space.from_mapping({space.names[1]: 1.5}, base=space.original()), robot)
+    element = space.targets[1][0].element
+    assert model.lengths[element] == pytest.approx(1.5 * lengths[1])
+    assert adapter.spec.episode_steps == 1000 and adapter.spec.control_hz == 60.0
+
+
+@pytest.mark.parametrize("robot", ("half-cheetah", "walker"))
+def test_the_torso_weighs_what_pybullets_own_mjcf_model_gives_it(robot):
+    model = RobotModel(DesignSpace.for_robot(robot).original(), robot)
+    with silenced():
+        client = pybullet.connect(pybullet.DIRECT)
+    try:
+        (body,) = pybullet.loadMJCF(
+            f"{pybullet_data.getDataPath()}/mjcf/{MJCF[robot]}", physicsClientId=client
+        )
+        masses = {
+            pybullet.getJointInfo(body, j, physicsClientId=client)[12].decode(): pybullet.getDynamicsInfo(
+                body, j, physicsClientId=client
+            )[0]
+            for j in range(pybullet.getNumJoints(body, physicsClientId=client))
+        }
+    finally:
+        pybullet.disconnect(client)
+    assert model.link("torso").inertial.mass == pytest.approx(masses["torso"], rel=1e-4)
+    if robot == "half-cheetah":  # the feet's explicit 10 kg
+        assert model.link("bfoot").inertial.mass == pytest.approx(masses["bfoot"], rel=1e-9)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_the_urdf_passes_an_independent_parser_with_a_planar_root(robot):
+    space = DesignSpace.for_robot(robot)
+    model = RobotModel(space.from_mapping({space.names[-1]: 1.3}, base=space.original()), robot)
+    urdf = yourdfpy.URDF.load(str(urdf_path(model)), load_meshes=False)
+    kinds = {joint.name: joint.type for joint in urdf.robot.joints}
+    assert [kinds[name] for name in ("planar_x", "planar_z", "planar_pitch")] == [
+        "prismatic",
+        "prismatic",
+        "continuous",
+    ]
+    assert sum(kind == "revolute" for kind in kinds.values()) == model.n_joints
+    mass = sum(link.inertial.mass for link in urdf.robot.links)
+    assert mass == pytest.approx(model.total_mass, abs=1e-4)  # the carriages weigh 1 mg each
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_the_zero_action_comes_to_rest_on_the_ground(robot):
+    adapter = _adapter(robot)
+    start_height = adapter.model.standing_height() + adapter.config.start_drop_height
+    poses = _roll(adapter, lambda t: np.zeros(adapter.spec.n_act), 300)
+    adapter.close()
+    assert poses[:, 2].max() <= start_height + 0.02  # nothing launches it
+    assert poses[:, 2].min() > 0.0
+    assert np.abs(poses[-30:, 0] - poses[-1, 0]).max() < 0.02  # still for the last half second
+    assert np.allclose(poses[:, 1], 0.0, atol=1e-9)  # it stays in its plane
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_the_scripted_gait_moves_forward(robot):
+    """The description's gait (one sinusoid per joint): the Half-Cheetah gallops and the Walker
+    shuffles for 5 s without falling; the Hopper lunges forward before it falls."""
+    adapter = _adapter(robot)
+    gait = Gait.of(robot)
+    poses = _roll(adapter, lambda t: gait.action(t, adapter.spec.control_hz), 300)
+    adapter.close()
+    task = adapter.task
+    fallen = np.nonzero(poses[:, 2] < task.fall_height)[0]
+    if robot == "hopper":
+        assert poses[fallen[0], 0] > 0.8
+    else:
+        assert not task.summary(poses).fell and poses[-1, 0] > {"half-cheetah": 3.0, "walker": 1.5}[robot]
+        rewards = task.rewards(poses, adapter.spec.control_hz)
+        assert rewards.sum() > 0
+
+
+def test_the_planar_rewards_are_the_papers():
+    # Half-Cheetah: max(v / 10, 0), v the forward speed
+    cheetah = RunForward(scale=0.1)
+    upright = [0.0, 0.0, 0.0, 1.0]
+    poses = np.array([[0.0, 0, 0.6, *upright], [0.05, 0, 0.6, *upright], [0.02, 0, 0.6, *upright]])
+    np.testing.assert_allclose(cheetah.rewards(poses, 60.0), [0.05 * 60 / 10, 0.0], rtol=1e-6)
+    # Walker: (h > 0.8) * (max(v, 0) + 1) / 10 - 0.01 |pitch|
+    walker = RunForward(scale=0.1, alive_bonus=1.0, min_height=0.8, pitch_penalty=0.1)
+    pitched = [0.0, math.sin(0.1), 0.0, math.cos(0.1)]  # 0.2 rad about +y
+    poses = np.array([[0.0, 0, 1.2, *upright], [0.03, 0, 1.2, *pitched], [0.06, 0, 0.7, *upright]])
+    expected = [(0.03 * 60 + 1) / 10 - 0.01 * 0.2, 0.0]
+    np.testing.assert_allclose(walker.rewards(poses, 60.0), expected, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_the_gymnasium_environment_passes_check_env(robot):
+    import coadapt_lab.sim  # noqa: F401  (registers the ids)
+
+    (n_obs, n_act, _), _, _ = PAPER[robot]
+    env = gym.make(environment_id(robot))
+    check_env(env.unwrapped, skip_render_check=True)
+    first = DesignSpace.for_robot(robot).names[0]
+    observation, _ = env.reset(seed=0, options={"design": {first: 1.4}})
+    assert observation.shape == (n_obs,) and env.action_space.shape == (n_act,)
+    assert env.unwrapped.adapter.model.lengths == RobotModel(env.unwrapped.design, robot).lengths
+    env.close()
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_the_whole_loop_runs_on_the_quick_preset(robot, tmp_path):
+    """init, three designs of `run` (an exploitation among them), status, report; export-parts
+    says there is nothing to fabricate."""
+    lab = tmp_path / "lab"
+    assert run_cli("init", str(lab), "--robot", robot, "--preset", "quick").returncode == 0
+    config = lab / "coadapt.toml"
+    text = config.read_text()
+    for key, value in (
+        ("episodes_initial_design", 3),
+        ("episodes_per_design", 3),
+        ("episode_steps", 40),
+        ("min_episodes_to_exploit", 4),
+    ):
+        text = text.replace(f"\n{key} = ", f"\n{key} = {value}\n# was ", 1)
+    config.write_text(text)
+    ran = run_cli("run", "-p", str(lab), "--designs", "3", "--no-record")
+    assert ran.returncode == 0, ran.stderr
+    status = json.loads(run_cli("status", "-p", str(lab), "--json").stdout)
+    assert len(status["designs"]) == 3 and all(d["episodes"] >= 3 for d in status["designs"])
+    assert any(d["origin"] == "exploit" for d in status["designs"])
+    assert run_cli("report", "-p", str(lab), "--out", str(tmp_path / "report")).returncode == 0
+    parts = run_cli("export-parts", "-p", str(lab), "1")
+    assert parts.returncode == 1 and "no fabricated links" in parts.stderr and "Traceback" not in parts.stderr
