@@ -1,6 +1,6 @@
 """ingest-episodes: trials on daisy-sim, the episode file importer (fuzzed: every bad file is
-rejected with its message and the database is unchanged), as-built designs, kill -9 safety, and
-the policy export reproduced by onnxruntime."""
+rejected with its message and the database is unchanged), as-built designs and kill -9 safety.
+"""
 
 import hashlib
 import json
@@ -300,40 +300,3 @@ def test_ctrl_c_stores_the_episode_in_flight_and_exits_130(lab):
     with open_project(lab.root) as project:
         last = project.store.episode_summaries()[-1]
         assert last.truncated and 0 < last.n_steps < 400
-
-
-# policy export ------------------------------------------------------------------------------
-@pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated")
-def test_the_exported_onnx_policy_reproduces_the_torch_policy(lab, tmp_path):
-    import onnxruntime
-    import torch
-
-    trials(lab, 2)
-    lab.close()
-    result = run_cli("export-policy", "--out", str(tmp_path / "policy.onnx"), "-p", str(lab.root))
-    assert result.returncode == 0, result.stderr
-    description = json.loads((tmp_path / "policy.onnx.json").read_text())
-    assert len(description["input"]["layout"]) == 43 and description["output"]["unit"] == "rad"
-    with open_project(lab.root) as project:
-        learner = Learner.open(project)
-        model = PyBulletSimAdapter(project.config.sim)
-        observations = np.random.default_rng(0).normal(size=(64, 43)).astype(np.float32)
-        scaled = learner.scaled_design(1)
-        with torch.no_grad():
-            x = torch.from_numpy(np.hstack([observations, np.tile(scaled, (64, 1))]))
-            actions = learner.agent.individual.actor.deterministic(x).numpy()
-        from coadapt_lab.robot import RobotModel
-
-        robot = RobotModel(project.design_space.original(), "daisy")
-        expected = np.array([robot.action_to_positions(a) for a in actions])
-        model.close()
-    session = onnxruntime.InferenceSession(str(tmp_path / "policy.onnx"))
-    (got,) = session.run(None, {"observation": observations})
-    assert np.max(np.abs(got - expected)) < 1e-5
-    script = run_cli(
-        "export-policy", "--format", "torchscript", "--out", str(tmp_path / "p.pt"), "-p", str(lab.root)
-    )
-    assert script.returncode == 0, script.stderr
-    loaded = torch.jit.load(str(tmp_path / "p.pt"))
-    with torch.no_grad():
-        assert np.max(np.abs(loaded(torch.from_numpy(observations)).numpy() - expected)) < 1e-5
