@@ -106,7 +106,7 @@ def init(
             print_json({"project": str(project.root), "robot": robot, "seed": seed, "preset": preset})
         else:
             out.print(f"Initialised {robot} project in {project.root} (seed {seed}, preset {preset})")
-            err.print(f"Next: coadapt-lab status -p {project.root}")
+            err.print(f"Next: coadapt-lab next-design -p {project.root}")
 
 
 @app.command()
@@ -123,7 +123,7 @@ def status(project: ProjectOption = None, as_json: JsonOption = False) -> None:
         f"[bold]{report['project']}[/]  robot {report['robot']}  seed {report['seed']}  "
         f"preset {report['preset']}"
     )
-    table = Table("design", "origin", "status", "episodes", "best evaluation", "fell", "predicted")
+    table = Table("design", "origin", "status", "episodes/budget", "best evaluation", "fell", "predicted")
     for d in report["designs"]:  # type: ignore[union-attr]
         marker = " *" if d["id"] == report["current_design"] else ""
         evaluation = d["best_evaluation"]
@@ -131,7 +131,7 @@ def status(project: ProjectOption = None, as_json: JsonOption = False) -> None:
             d["label"] + marker,
             d["origin"],
             d["status"],
-            str(d["episodes"]),
+            f"{d['episodes']}/{d['episode_budget']}",
             short_headline(evaluation),
             "-" if evaluation is None else f"{evaluation['evaluations_fell']}/{evaluation['evaluations']}",
             "-" if d["predicted_objective"] is None else f"{d['predicted_objective']:.2f}",
@@ -174,15 +174,52 @@ def design_add(
                 raise InvalidDesign(f"{json_file}: {exc}") from None
         else:
             design = space.from_mapping(parse_params(param), base=space.original())
-        support = check_support(design, opened.config.project.robot, opened.config.proposal.min_clearance)
+        checks = opened.description.stands_on_feet and opened.config.proposal.support_check
+        support = (
+            check_support(design, opened.config.project.robot, opened.config.proposal.min_clearance)
+            if checks
+            else None
+        )
+        replaced = opened.store.current_design()
+        near = _near_infeasible(opened, design.vector)
         design_id = start_design(opened, design.as_dict(), "manual")
+        fate = opened.store.design(replaced.id).status if replaced is not None else ""
     out.print(f"design-{design_id:04d} recorded (manual)")
-    if not support.stands:
+    if replaced is not None:
+        err.print(
+            f"{replaced.label} is no longer the current design ({fate}); design-{design_id:04d} is",
+            markup=False,
+        )
+    for message in near:
+        err.print(f"warning: {message}", markup=False)
+    if support is not None and not support.stands:
         err.print(
             f"warning: design-{design_id:04d} cannot carry itself: {support.reason} "
             f"(torque margin {support.torque_margin:.2f})",
             markup=False,
         )
+
+
+def _near_infeasible(opened: Any, vector: Any) -> list[str]:
+    """Warnings for each infeasible design within proposal.infeasible_distance of `vector`."""
+    import numpy as np
+
+    space, keep_out = opened.design_space, opened.config.proposal.infeasible_distance
+    found = []
+    for row in opened.store.designs():
+        if row.status != "infeasible":
+            continue
+        distance = float(
+            np.linalg.norm(
+                space.to_unit(vector) - space.to_unit(space.from_mapping(row.effective_params).vector)
+            )
+        )
+        if distance < keep_out:
+            found.append(
+                f"within the keep-out of infeasible {row.label} ({row.status_reason or 'no reason given'}): "
+                f"scaled distance {distance:.3f} < proposal.infeasible_distance {keep_out:g}"
+            )
+    return found
 
 
 @design_app.command("show")
@@ -196,7 +233,8 @@ def design_show(
 
     with open_project(project) as opened:
         row = opened.store.design(design_id)
-        design = opened.design_space.from_mapping(row.params)
+        opened_space = opened.design_space
+        design = opened_space.from_mapping(row.params)
         n_episodes, n_transitions, best = opened.store.counts().get(design_id, (0, 0, None))
         evaluation = best_evaluation_report(opened.store, opened.config.sim.control_hz).get(design_id)
     if as_json:
@@ -222,9 +260,17 @@ def design_show(
         f"[bold]{row.label}[/]  {row.origin}  {row.status}"
         + (f" ({row.status_reason})" if row.status_reason else "")
     )
-    table = Table("parameter", "value", "SI")
-    for (name, shown), value in zip(design.display(), design.values):
-        table.add_row(name, shown, f"{value:.6g}")
+    columns = ["parameter", "proposed", "SI"]
+    built = None
+    if row.as_built is not None:  # the prototype as measured: what the networks see
+        built = opened_space.from_mapping(row.as_built)
+        columns += ["as built", "as built SI"]
+    table = Table(*columns)
+    for i, ((name, shown), value) in enumerate(zip(design.display(), design.values)):
+        cells = [name, shown, f"{value:.6g}"]
+        if built is not None:
+            cells += [built.display()[i][1], f"{built.values[i]:.6g}"]
+        table.add_row(*cells)
     out.print(table)
     out.print(f"{n_episodes} training episodes; best evaluation: {headline(evaluation)}")
 
@@ -276,6 +322,13 @@ def design_as_built(
 @contextmanager
 def progress_bar(description: str, quiet: bool) -> Iterator[Any]:
     """A rich progress bar on stderr; silent under --json or when stderr is not a terminal."""
+    with progress_bars((description,), quiet) as (update,):
+        yield update
+
+
+@contextmanager
+def progress_bars(descriptions: tuple[str, ...], quiet: bool) -> Iterator[list[Any]]:
+    """One progress bar per description, one update(done, total) each (progress_bar's rules)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     with Progress(
@@ -287,12 +340,14 @@ def progress_bar(description: str, quiet: bool) -> Iterator[Any]:
         disable=quiet or not err.is_terminal,
         transient=False,
     ) as progress:
-        task = progress.add_task(description, total=None)
 
-        def update(done: int, total: int) -> None:
-            progress.update(task, completed=done, total=total)
+        def updater(task: Any) -> Any:
+            def update(done: int, total: int) -> None:
+                progress.update(task, completed=done, total=total)
 
-        yield update
+            return update
+
+        yield [updater(progress.add_task(description, total=None)) for description in descriptions]
 
 
 @app.command()
@@ -402,7 +457,9 @@ def _print_proposal(report: dict[str, Any], description: RobotDescription) -> No
     verb = (
         "is still the proposal (no episodes yet; --replace for a new one)" if report["reused"] else "proposed"
     )
-    out.print(f"[bold]{report['label']}[/] {verb}: {report['origin']} by {report.get('strategy', '-')}")
+    strategy = report.get("strategy", report["origin"])
+    how = report["origin"] if strategy == report["origin"] else f"{report['origin']}, by {strategy}"
+    out.print(f"[bold]{report['label']}[/] {verb}: {how}")
     alternatives = report.get("alternatives", [])
     table = Table("parameter", report["label"], *[f"alt {i + 1}" for i in range(len(alternatives))])
     for name, shown in report["display"].items():
@@ -420,8 +477,10 @@ def _print_proposal(report: dict[str, Any], description: RobotDescription) -> No
         )
     if report.get("snapping_loss"):
         out.print(f"snapping to buildable values cost {report['snapping_loss']:.4f} of the objective")
-    if not report["reused"]:
+    if not report["reused"] and strategy in ("q", "sim"):
         out.print(f"search took {report['seconds']:.1f} s")
+    if report.get("warning"):
+        err.print(f"warning: {report['warning']}", markup=False)
     if description.fabricated:
         err.print(f"Next: coadapt-lab export-parts {report['design_id']}, build it, then ingest-episodes")
     else:  # a simulated-only robot
@@ -479,6 +538,17 @@ def ingest_episodes(
     episodes: Annotated[int, typer.Option(min=1, help="Training episodes to run on the adapter.")] = 1,
     no_train: Annotated[bool, typer.Option("--no-train", help="Store only; train later.")] = False,
     no_record: Annotated[bool, typer.Option("--no-record", help="Write no rerun recordings.")] = False,
+    resample: Annotated[
+        bool,
+        typer.Option("--resample", help="Files at another control rate: resample them to the project's."),
+    ] = False,
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force",
+            help="Take files at another control rate as they are, and design vectors beyond the as-built tolerance.",
+        ),
+    ] = False,
     project: ProjectOption = None,
     wait: WaitOption = False,
     as_json: JsonOption = False,
@@ -486,21 +556,28 @@ def ingest_episodes(
     """Run trials on an adapter, or import episode files recorded on a robot; store and learn."""
     if bool(files) == bool(adapter):
         raise typer.BadParameter("give episode FILES or --adapter NAME (not both)")
+    if (resample or force) and not files:
+        raise typer.BadParameter("--resample and --force are for episode FILES")
     with writing(project, wait) as opened:
         if files:
-            _import_files(opened, files, not no_train, no_record, as_json)
+            _import_files(
+                opened, files, not no_train, no_record, as_json, "resample" if resample else "check", force
+            )
         else:
             _run_trials(opened, adapter, episodes, not no_train, no_record, as_json)  # type: ignore[arg-type]
 
 
-def _import_files(opened: Any, files: list[Path], train: bool, no_record: bool, as_json: bool) -> None:
+def _import_files(
+    opened: Any, files: list[Path], train: bool, no_record: bool, as_json: bool, rate: str, force: bool
+) -> None:
     from coadapt_lab.ingest import import_files
     from coadapt_lab.recording import episode_recorder
 
-    with progress_bar("importing", as_json) as update:
+    with progress_bars(("importing", "training"), as_json) as (update, training):
         report = import_files(
-            opened, files, train, on_stored=episode_recorder(opened, not no_record), progress=update
-        )
+            opened, files, train, on_stored=episode_recorder(opened, not no_record), progress=update,
+            rate=rate, force=force, training=training,
+        )  # fmt: skip
     if as_json:
         print_json(report.as_dict())
     else:
@@ -615,6 +692,35 @@ def episode_template(
     with open_project(project) as opened:
         write_template(opened, out_path)
     out.print(f"wrote {out_path} (format described in docs/episode-format.md)")
+
+
+@episode_app.command("from-csv")
+def episode_from_csv_command(
+    csv_path: Annotated[Path, typer.Argument(help="CSV of a logged trial (docs/episode-csv.md).")],
+    out_path: Annotated[Path, typer.Option("--out", help="Episode file to write (.npz).")],
+    design: Annotated[
+        Optional[int], typer.Option(help="The design it ran on (default: the current design).")
+    ] = None,
+    terminated: Annotated[
+        bool, typer.Option("--terminated", help="The trial ended in a safety stop (no bootstrap after it).")
+    ] = False,
+    project: ProjectOption = None,
+) -> None:
+    """Turn a trial logged as CSV (time, joint positions, targets, base pose) into an episode
+    file on the project's control rate; then ingest-episodes it."""
+    from coadapt_lab.episode_csv import csv_metadata, episode_from_csv
+    from coadapt_lab.episode_file import write_episode_file
+    from coadapt_lab.project import open_project
+    from coadapt_lab.robot import RobotModel
+
+    with open_project(project) as opened:
+        row = opened.store.design_or_current(design)
+        robot = opened.config.project.robot
+        model = RobotModel(opened.design_space.from_mapping(row.effective_params), robot)
+        hz = opened.config.sim.control_hz
+        episode = episode_from_csv(csv_path, model, hz, opened.config.task, terminated)
+    write_episode_file(out_path, episode, csv_metadata(robot, row.id, csv_path), hz, with_rewards=False)
+    out.print(f"wrote {out_path}: {episode.n_steps} steps at {hz:g} Hz for {row.label}")
 
 
 @app.command("export-policy")

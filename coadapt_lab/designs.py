@@ -28,6 +28,15 @@ class Parameter:
     original: float
     description: str = ""
 
+    @property
+    def display_scale(self) -> tuple[float, str]:
+        """(factor, unit) that shows a value as a lab reads it: mm, degrees, or as it is."""
+        if self.unit == "m":
+            return 1000.0, "mm"
+        if self.unit == "rad":
+            return 180 / math.pi, "deg"
+        return 1.0, self.unit
+
     def display(self, value: float) -> str:
         """Human units: millimetres for lengths, degrees for angles."""
         if self.unit == "m":

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +21,7 @@ import numpy as np
 from coadapt_lab.episodes import Episode
 from coadapt_lab.errors import InvalidEpisode
 from coadapt_lab.files import atomic_write_bytes
+from coadapt_lab.resample import resample_episode
 from coadapt_lab.tasks import Task
 
 FORMAT_VERSION = 1
@@ -35,6 +37,12 @@ class EpisodeLayout:
     n_obs: int
     n_act: int
     max_steps: int
+    control_hz: float  # the project's control rate (sim.control_hz)
+    yaw_index: int | None  # where base/yaw is in the observation, if the robot observes it
+
+
+RATE_POLICIES = ("check", "resample", "force")  # a file at another control rate: refused, converted, taken
+YAW_AT_START = 1e-3  # rad: the first observation's yaw must be 0 (docs/conventions.md)
 
 
 @dataclass(frozen=True)
@@ -45,8 +53,9 @@ class EpisodeFile:
     design: dict[str, float] | None  # metadata.design: the measured vector, SI units
 
 
-def read_episode_file(path: Path, layout: EpisodeLayout, task: Task) -> EpisodeFile:
-    """Parse and validate one file; raises InvalidEpisode('FILE: field: expected ...')."""
+def read_episode_file(path: Path, layout: EpisodeLayout, task: Task, rate: str = "check") -> EpisodeFile:
+    """Parse and validate one file; raises InvalidEpisode('FILE: field: expected ...'). A file
+    at another control rate than the project's is refused, or with `rate` resampled or taken."""
 
     def fail(message: str) -> InvalidEpisode:
         return InvalidEpisode(f"{path}: {message}")
@@ -109,6 +118,11 @@ def read_episode_file(path: Path, layout: EpisodeLayout, task: Task) -> EpisodeF
         rewards = task.rewards(base_poses.astype(np.float64), control_hz)
     else:
         raise fail("field 'rewards' is missing: expected rewards, or base_poses to compute them from")
+    if layout.yaw_index is not None and abs(observations[0, layout.yaw_index]) > YAW_AT_START:
+        raise fail(
+            f"observations[0] base/yaw = {observations[0, layout.yaw_index]:.4g} rad: expected 0, yaw "
+            "counted from the heading at the episode's start (docs/conventions.md)"
+        )
     metadata = _metadata(fields["metadata"], layout, fail)
     design = metadata.get("design")
     episode = Episode(
@@ -121,6 +135,17 @@ def read_episode_file(path: Path, layout: EpisodeLayout, task: Task) -> EpisodeF
         source=f"file:{path.name}",
         metadata={**metadata, "control_hz": control_hz, "file": path.name},
     )
+    if not math.isclose(control_hz, layout.control_hz, rel_tol=1e-9):
+        if rate == "check":
+            raise fail(
+                f"control_hz = {control_hz:g}: expected {layout.control_hz:g} Hz, this project's control "
+                "rate (sim.control_hz); --resample converts the file, --force takes it as it is"
+            )
+        if rate == "resample":
+            try:
+                episode = resample_episode(episode, control_hz, layout.control_hz, task)
+            except InvalidEpisode as exc:
+                raise fail(f"--resample: {exc}") from None
     return EpisodeFile(path, episode, metadata.get("design_id"), design)
 
 

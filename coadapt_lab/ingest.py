@@ -30,11 +30,14 @@ def episode_layout(project: Project) -> EpisodeLayout:
     from coadapt_lab.robot import RobotModel
 
     model = RobotModel(project.design_space.original(), project.config.project.robot)
+    names = model.observation_names
     return EpisodeLayout(
         robot=project.config.project.robot,
-        n_obs=len(model.observation_names),
+        n_obs=len(names),
         n_act=model.n_joints,
         max_steps=project.config.ingest.max_episode_steps,
+        control_hz=project.config.sim.control_hz,
+        yaw_index=names.index("base/yaw") if "base/yaw" in names else None,
     )
 
 
@@ -64,19 +67,27 @@ def check_as_built(
     """The measured design, validated and within the configured tolerance of the proposal."""
     space = project.design_space
     design = space.from_mapping(measured, base=space.from_mapping(row.params)).as_dict()
-    if force:
-        return design
-    ingest = project.config.ingest
-    for p in space.parameters:
-        tolerance = ingest.as_built_tolerance_m if p.unit == "m" else ingest.as_built_tolerance_rad
-        difference = abs(design[p.name] - row.params[p.name])
-        if difference > tolerance + 1e-12:
-            raise InvalidDesign(
-                f"{p.name} as built = {design[p.name]:g} {p.unit} differs from {row.label}'s "
-                f"{row.params[p.name]:g} {p.unit} by {difference:g}: expected within {tolerance:g} "
-                f"(ingest.as_built_tolerance_{'m' if p.unit == 'm' else 'rad'}); use --force if it really was built so"
-            )
+    off = None if force else beyond_tolerance(project, row.params, design)
+    if off:
+        raise InvalidDesign(f"{off} from {row.label}'s proposal; use --force if it really was built so")
     return design
+
+
+def beyond_tolerance(project: Project, reference: dict[str, float], measured: dict[str, float]) -> str | None:
+    """Why `measured` is not the design `reference` within ingest.as_built_tolerance_m / _rad
+    (lengths in m, factors of a length by their scale, angles in rad), or None."""
+    ingest = project.config.ingest
+    space = project.design_space
+    for p, targets in zip(space.parameters, space.targets):
+        angle = p.unit == "rad"
+        tolerance = ingest.as_built_tolerance_rad if angle else ingest.as_built_tolerance_m / targets[0].scale
+        difference = abs(measured[p.name] - reference[p.name])
+        if difference > tolerance + 1e-12:
+            return (
+                f"{p.name} = {measured[p.name]:g} {p.unit} differs by {difference:g} "
+                f"(ingest.as_built_tolerance_{'rad' if angle else 'm'}: expected within {tolerance:g} {p.unit})"
+            )
+    return None
 
 
 # from files ---------------------------------------------------------------------------------
@@ -113,16 +124,22 @@ def import_files(
     train: bool,
     on_stored: EpisodeHook | None = None,
     progress: Callable[[int, int], None] | None = None,
+    rate: str = "check",
+    force: bool = False,
+    training: Callable[[int, int], None] | None = None,
 ) -> ImportReport:
-    """Validate, store and (unless `train` is False) train on each file, all or nothing per file."""
+    """Validate, store and (unless `train` is False) train on each file, all or nothing per file.
+    `rate`: a file at another control rate is refused ("check"), resampled or taken ("force");
+    `force` also takes a design vector beyond the as-built tolerance of its design. `training`
+    hears (updates done, updates of this round) while each file is trained on."""
     layout, task = episode_layout(project), project.config.task
     report = ImportReport()
     learner: Learner | None = None
     files = episode_files(paths)
     for done, path in enumerate(files, start=1):
         try:
-            parsed = read_episode_file(path, layout, task)
-            design_id, as_built = _resolve_design(project, parsed.design_id, parsed.design, str(path))
+            parsed = read_episode_file(path, layout, task, "force" if force and rate == "check" else rate)
+            design_id, as_built = _resolve_design(project, parsed.design_id, parsed.design, str(path), force)
         except LabError as exc:
             report.rejected.append((str(path), str(exc)))
             continue
@@ -136,16 +153,18 @@ def import_files(
         if train:
             learner = learner or Learner.open(project)
             learner.add_stored_episode(episode_id, design_id, parsed.episode)
-            report.trained_rounds += learner.catch_up()
+            report.trained_rounds += learner.catch_up(updates=training)
         if progress:
             progress(done, len(files))
     return report
 
 
 def _resolve_design(
-    project: Project, design_id: int | None, vector: dict[str, float] | None, where: str
+    project: Project, design_id: int | None, vector: dict[str, float] | None, where: str, force: bool = False
 ) -> tuple[int, dict[str, float] | None]:
-    """The design an episode file belongs to, and its measured vector if it brings a new one."""
+    """The design an episode file belongs to, and its measured vector if it brings the first one.
+    A vector must lie within the as-built tolerance of the design's as-built vector (of its
+    proposal, before one is recorded), unless `force`."""
     store = project.store
     if design_id is None:
         if vector is not None:
@@ -165,32 +184,32 @@ def _resolve_design(
     if vector is None:
         return row.id, None
     try:
-        measured = check_as_built(project, row, vector, force=False)
+        measured = check_as_built(project, row, vector, force=True)  # validated only
     except InvalidDesign as exc:
         raise InvalidEpisode(f"{where}: metadata.design does not match {row.label}: {exc}") from None
+    off = beyond_tolerance(project, row.effective_params, measured)
+    if off and not force:
+        which = "recorded as-built vector" if row.as_built is not None else "proposal"
+        raise InvalidEpisode(
+            f"{where}: metadata.design does not match {row.label}'s {which}: {off}; record a new "
+            "design if the prototype was rebuilt, or use --force"
+        )
     if row.as_built is None and any(
         not math.isclose(measured[k], row.params[k], abs_tol=1e-9) for k in measured
     ):
         return row.id, measured  # the first measurement of this prototype becomes its as-built vector
-    if row.as_built is not None and any(
-        not math.isclose(measured[k], row.as_built[k], abs_tol=1e-9) for k in measured
-    ):
-        raise InvalidEpisode(
-            f"{where}: metadata.design differs from {row.label}'s recorded as-built vector "
-            "(record a new design if the prototype was rebuilt)"
-        )
     return row.id, None
 
 
 def _design_matching(project: Project, vector: dict[str, float], where: str) -> int:
     space = project.design_space
     try:
-        wanted = space.from_mapping(vector).vector
+        wanted = space.from_mapping(vector).as_dict()
     except InvalidDesign as exc:
         raise InvalidEpisode(f"{where}: metadata.design: {exc}") from None
     for row in project.store.designs():
-        if np.allclose(space.from_mapping(row.effective_params).vector, wanted, atol=1e-9):
-            return row.id
+        if beyond_tolerance(project, row.effective_params, wanted) is None:
+            return row.id  # within the as-built tolerance of what was built
     raise InvalidEpisode(
         f"{where}: metadata.design matches no design of the project: record it with "
         f"`coadapt-lab design add --json FILE` first ({json.dumps(vector)[:60]}...)"

@@ -21,6 +21,7 @@ from coadapt_lab.config import Config, make_config, read_config, to_toml
 from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import ProjectExists, ProjectLocked, ProjectNotFound
 from coadapt_lab.files import atomic_write_bytes
+from coadapt_lab.propose.schedule import episode_budget
 from coadapt_lab.robot_description import RobotDescription, robot_description
 from coadapt_lab.store import Store
 
@@ -276,6 +277,7 @@ def status_report(project: Project) -> dict[str, object]:
                 "as_built": row.as_built,
                 "predicted_objective": row.predicted_objective,
                 "episodes": n_episodes,
+                "episode_budget": episode_budget(row.origin, project.config.schedule),
                 "transitions": n_transitions,
                 "best_return": best,
                 "best_evaluation": evaluations.get(row.id),

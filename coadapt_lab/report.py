@@ -135,13 +135,13 @@ def _parameters(project: Project, tested: list[Any]) -> Any:
     order = np.arange(1, len(tested) + 1)
     for k, p in enumerate(space.parameters):
         ax = axes[k // columns][k % columns]
-        scale = 1000.0 if p.unit == "m" else 180 / np.pi
+        scale, unit = p.display_scale
         values = [d.effective_params[p.name] * scale for d in tested]
         ax.plot(order, values, color="0.6", lw=0.8)
         for i, (row, value) in enumerate(zip(tested, values), start=1):
             color, marker = ORIGIN_STYLE.get(row.origin, ("tab:purple", "x"))
             ax.scatter(i, value, color=color, marker=marker, s=25, zorder=3)
-        ax.set_title(f"{p.name} ({'mm' if p.unit == 'm' else 'deg'})", fontsize=9)
+        ax.set_title(f"{p.name} ({unit})", fontsize=9)
         ax.set_ylim(p.low * scale, p.high * scale)
         ax.grid(alpha=0.3)
     for k in range(n, rows * columns):
@@ -217,7 +217,16 @@ def _markdown(
     }
     for name in images:
         lines += [f"## {titles[name]}", "", f"![{titles[name]}]({name})", ""]
-    header = ["design", "origin", "status", "episodes", "best evaluation", "predicted", *space.names]
+    header = [
+        "design",
+        "origin",
+        "status",
+        "episodes",
+        "best evaluation",
+        "predicted",
+        "values",
+        *space.names,
+    ]
     lines += ["## Designs", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in tested:
         mine = [s for s in summaries if s.design_id == row.id]
@@ -230,9 +239,24 @@ def _markdown(
             str(sum(s.purpose == "train" for s in mine)),
             headline(evaluations.get(row.id)),
             predicted,
+            "as built" if row.as_built is not None else "proposed",
             *[shown for _, shown in design.display()],
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Values are the prototype as measured where one was recorded (as built), else the proposal.",
+    ]
+    dropped = [row for row in project.store.designs() if row.status in ("infeasible", "abandoned")]
+    if dropped:
+        lines += [
+            "",
+            "## Infeasible and abandoned designs",
+            "",
+            "| design | status | reason |",
+            "|---|---|---|",
+        ]
+        lines += [f"| {row.label} | {row.status} | {row.status_reason or '-'} |" for row in dropped]
     path = out_dir / "report.md"
     atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
     return path

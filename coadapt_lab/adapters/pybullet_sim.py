@@ -155,6 +155,8 @@ class PyBulletSimAdapter:
         self._targets = start.copy()
         self._torques = np.zeros(model.n_joints)
         self._ready = True
+        self._start_yaw = 0.0
+        self._start_yaw = p.getEulerFromQuaternion(self._root_state()[1])[2]  # yaw is observed from here
         return self._observe()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
@@ -200,6 +202,9 @@ class PyBulletSimAdapter:
         rotation = np.array(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
         vx, vy, vz = rotation.T @ np.asarray(linear)
         roll, pitch, yaw = p.getEulerFromQuaternion(orientation)
+        yaw = (yaw - self._start_yaw + np.pi) % (
+            2 * np.pi
+        ) - np.pi  # from the start's heading (docs/conventions.md)
         base = {
             "vx": vx, "vy": vy, "vz": vz, "roll": roll, "pitch": pitch, "yaw": yaw, "height": position[2],
             "forward_speed": linear[0], "vertical_speed": linear[2], "pitch_rate": angular[1],

@@ -8,6 +8,7 @@ from the population buffer; the population networks train on every design's data
 from __future__ import annotations
 
 import random
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -16,6 +17,14 @@ import torch
 from coadapt_lab.config import SACConfig, ScheduleConfig
 from coadapt_lab.learn.buffers import ReplayData
 from coadapt_lab.learn.sac import SAC
+
+Progress = Callable[[int, int], None]  # (updates done, updates)
+PROGRESS_EVERY = 25  # updates between progress reports
+
+
+def _tell(progress: Progress | None, done: int, total: int) -> None:
+    if progress is not None and (done % PROGRESS_EVERY == 0 or done == total):
+        progress(done, total)
 
 
 class CoadaptationAgent:
@@ -40,8 +49,11 @@ class CoadaptationAgent:
         self.design_id = design_id
 
     # training ----------------------------------------------------------------------------
-    def train(self, replay: ReplayData, n_individual: int, n_population: int) -> dict[str, float]:
-        """Run the individual then the population updates; returns the last losses of each."""
+    def train(
+        self, replay: ReplayData, n_individual: int, n_population: int, progress: Progress | None = None
+    ) -> dict[str, float]:
+        """Run the individual then the population updates; returns the last losses of each.
+        `progress` hears (updates done, updates) every PROGRESS_EVERY updates."""
         assert self.design_id is not None, "activate_design() first"
         sched, batch_size = self.schedule, self.sac_config.batch_size
         pop_start, pop_end = replay.population_indices(sched.population_buffer_capacity)
@@ -49,15 +61,17 @@ class CoadaptationAgent:
         metrics: dict[str, float] = {}
         if len(ind) and pop_end > pop_start:
             n_from_pop = int(round(sched.population_batch_fraction * batch_size))
-            for _ in range(n_individual):
+            for done in range(n_individual):
                 own = ind[self.rng.integers(0, len(ind), batch_size - n_from_pop)]
                 shared = self.rng.integers(pop_start, pop_end, n_from_pop)
                 batch = replay.batch(np.concatenate([own, shared]))
                 metrics.update({f"ind_{k}": v for k, v in self.individual.update(batch).items()})
+                _tell(progress, done + 1, n_individual + n_population)
         if pop_end > pop_start:
-            for _ in range(n_population):
+            for done in range(n_population):
                 batch = replay.batch(self.rng.integers(pop_start, pop_end, batch_size))
                 metrics.update({f"pop_{k}": v for k, v in self.population.update(batch).items()})
+                _tell(progress, n_individual + done + 1, n_individual + n_population)
         return metrics
 
     # acting ------------------------------------------------------------------------------

@@ -95,8 +95,11 @@ class Learner:
         updates, as in the official code (DESIGN.md §4)."""
         return self.episode_rank[episode_id] < self.schedule.population_policy_episodes
 
-    def train_round(self, episode_id: int, checkpoint: bool = True) -> dict[str, float]:
-        """The schedule's updates for one stored episode, then (by default) a checkpoint."""
+    def train_round(
+        self, episode_id: int, checkpoint: bool = True, updates: Progress | None = None
+    ) -> dict[str, float]:
+        """The schedule's updates for one stored episode, then (by default) a checkpoint;
+        `updates` hears (updates done, of the round) as they go."""
         design_id = self.episode_design[episode_id]
         if self.agent.design_id != design_id:
             self.replay.set_design(design_id, self.scaled_design(design_id))
@@ -106,19 +109,20 @@ class Learner:
         else:
             n_ind = self.schedule.individual_updates_per_episode
             n_pop = self.schedule.population_updates_per_episode if self._population_trains(design_id) else 0
-        metrics = self.agent.train(self.replay, n_ind, n_pop)
+        metrics = self.agent.train(self.replay, n_ind, n_pop, updates)
         self.agent.episodes_trained += 1
         self.last_trained_episode = episode_id
         if checkpoint:
             self.checkpoint(episode_id)
         return metrics
 
-    def catch_up(self, progress: Progress | None = None) -> int:
+    def catch_up(self, progress: Progress | None = None, updates: Progress | None = None) -> int:
         """Train on every stored episode that has not had its round yet; returns how many.
-        One checkpoint at the end: rounds lost to a kill are redone, identically, on the next open."""
+        One checkpoint at the end: rounds lost to a kill are redone, identically, on the next open.
+        `progress` hears (rounds done, rounds), `updates` (updates done, of the round)."""
         pending = self.untrained_episodes()
         for done, episode_id in enumerate(pending, start=1):
-            self.train_round(episode_id, checkpoint=False)
+            self.train_round(episode_id, checkpoint=False, updates=updates)
             if progress:
                 progress(done, len(pending))
         if pending:

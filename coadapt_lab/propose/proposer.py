@@ -216,13 +216,22 @@ class DesignSearch:
 
     # exploitation ------------------------------------------------------------------------
     def _critic_ready(self) -> tuple[bool, str]:
+        """(ready, why not and what to run)."""
         learner = self.learner
         n_seen = len(learner.episode_design)
-        if learner.agent.population.n_updates == 0 or n_seen < self.config.min_episodes_to_exploit:
+        if learner.agent.population.n_updates == 0:
+            after = self.project.config.schedule.population_training_after_designs
+            return False, (
+                f"the population critic is untrained: {n_seen} episodes are stored but it has had no "
+                f"updates (it trains once {after} designs came before the current one, "
+                "schedule.population_training_after_designs); run `coadapt-lab train --updates 1000` "
+                "to train it on what is stored, then next-design again"
+            )
+        if n_seen < self.config.min_episodes_to_exploit:
             return False, (
                 f"the population critic has trained on {n_seen} episodes "
                 f"({learner.agent.population.n_updates} updates); exploitation needs at least "
-                f"{self.config.min_episodes_to_exploit} (proposal.min_episodes_to_exploit)"
+                f"{self.config.min_episodes_to_exploit} (proposal.min_episodes_to_exploit); ingest more episodes"
             )
         return True, ""
 
@@ -245,7 +254,11 @@ class DesignSearch:
     def _exploit_by_critic(self, details: dict[str, Any]) -> np.ndarray:
         ready, why = self._critic_ready()
         if not ready and not self.options.force:
-            raise ProposalRefused(f"{why}; ingest more episodes, or use --force")
+            raise ProposalRefused(f"{why}; or use --force")
+        if not ready:  # forced: say on the proposal that its critic was not ready
+            details["warning"] = (
+                f"untrained critic: {why.split(';')[0]}; its ranking of designs is not to be trusted"
+            )
         search_dtype = compute_dtype(self.project.config.sac.matmul_precision)
         fast = self._q_objective(search_dtype)
         result = self._optimise(self._penalised(fast), self._pso_settings(), self.options.optimizer)
