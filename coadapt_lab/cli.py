@@ -35,7 +35,8 @@ episode_app = typer.Typer(
 )
 app.add_typer(episode_app, name="episode")
 
-out = Console(highlight=False)
+# piped or logged output is never cut to 80 columns (a table keeps every column whole)
+out = Console(highlight=False, width=None if sys.stdout.isatty() else 10_000)
 err = Console(stderr=True, highlight=False, soft_wrap=True)  # messages stay one line
 
 ProjectOption = Annotated[
@@ -505,7 +506,8 @@ def export_parts(
     project: ProjectOption = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Write fabrication meshes (mm) for every leg segment, bom.csv/bom.md and assembly.glb."""
+    """Write fabrication meshes (mm) for every fabricated segment, the bill of materials
+    (bom.csv, bom.md, bom.json) and assembly.glb, after checking that the parts go together."""
     from coadapt_lab.fabricate import SegmentTemplate, write_parts
     from coadapt_lab.project import open_project
 
@@ -513,19 +515,31 @@ def export_parts(
         row = opened.store.design_or_current(design_id)
         design = opened.design_space.from_mapping(row.params)
         folder = out_dir or opened.parts_dir / row.label
-        _, rows = write_parts(
+        _, bom = write_parts(
             design, row.label, opened.config.project.robot, folder, fmt, mode, SegmentTemplate.load(template)
         )
-    too_big = [r["part"] for r in rows if r["fits printer bed"] == "no"]
+    too_big = sorted({r["part"] for r in bom["printed"] if not r["fits_bed"]})
     if too_big:
         err.print(f"warning: {', '.join(too_big)} do not fit the printer bed; try --mode tube")
+    for problem in bom["assembly_problems"]:
+        err.print(f"warning: assembly: {problem}", markup=False)
     if as_json:
-        print_json({"design_id": row.id, "folder": str(folder), "mode": mode, "format": fmt, "parts": rows})
+        print_json({"design_id": row.id, "folder": str(folder), "format": fmt, **bom})
         return
-    table = Table(*[h for h in rows[0] if h != "files"])
-    for r in rows:
-        table.add_row(*[str(v) for k, v in r.items() if k != "files"])
+    table = Table("part", "quantity", "ends", "centre-to-centre (mm)", "overall (mm)", "mass (kg)")
+    for segment in bom["segments"]:
+        table.add_row(
+            segment["part"], str(segment["quantity"]), " / ".join(segment["ends"]),
+            f"{segment['centre_to_centre_mm']:.2f}", f"{segment['overall_length_mm']:.2f}", f"{segment['mass_kg']:.3f}",
+        )  # fmt: skip
     out.print(table)
+    fasteners = ", ".join(
+        f"{f['count']} x {f['item']}" + (f" {f['length_mm']:g} mm" if f["length_mm"] else "")
+        for f in bom["fasteners"]
+    )
+    out.print(f"fasteners: {fasteners}")
+    if bom["tube_stock"]:
+        out.print(f"tube stock: {bom['tube_stock_total_mm']:g} mm in all (with kerf)")
     out.print(f"{row.label}: parts written to {folder}")
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
+import json
 import math
 import os
 import re
@@ -29,73 +30,156 @@ from coadapt_lab.designs import Design
 from coadapt_lab.errors import ConfigError, LabError
 from coadapt_lab.resources import data_root, load_toml
 from coadapt_lab.robot import RobotModel
-from coadapt_lab.robot_meshes import posed_scene
 
 SECTIONS = 64  # facets around a circle: hole volumes within 0.2 % of the true cylinder
 MODES = ("solid", "tube")
 FORMATS = ("stl", "3mf")
+RETENTIONS = ("set-screw", "pin", "glue")
+
+
+class _Table:
+    """One table of the template, read with errors naming the file, the table and the key."""
+
+    def __init__(self, path: Path, raw: dict[str, Any], name: str):
+        self.path, self.name = path, name
+        table = raw
+        for key in name.split("."):
+            table = table.get(key, {}) if isinstance(table, dict) else {}
+        self.table = table if isinstance(table, dict) else {}
+
+    def fail(self, key: str, expected: str) -> ConfigError:
+        value = f" = {self.table[key]!r}" if key in self.table else " is missing"
+        return ConfigError(f"{self.path}: [{self.name}] {key}{value}: expected {expected}")
+
+    def number(self, key: str, integer: bool = False) -> Any:
+        value = self.table.get(key)
+        if value is None:
+            raise ConfigError(f"{self.path}: [{self.name}] {key} is missing")
+        if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
+            raise self.fail(key, "an integer" if integer else "a number")
+        if value <= 0:
+            raise self.fail(key, "a positive value")
+        return value if integer else float(value)
+
+    def text(self, key: str, choices: tuple[str, ...] = ()) -> str:
+        value = self.table.get(key)
+        if not isinstance(value, str) or not value or (choices and value not in choices):
+            raise self.fail(key, " or ".join(choices) if choices else "a non-empty string")
+        return value
+
+
+@dataclass(frozen=True)
+class Interface:
+    """One kind of segment end: a plate bolted flat to an actuator face (mm)."""
+
+    kind: str  # output | housing
+    source: str
+    plate_diameter: float
+    thickness: float
+    bolt_count: int
+    bolt_circle_diameter: float
+    bolt_hole_diameter: float
+    counterbore_diameter: float
+    counterbore_depth: float
+    screw: str
+    screw_length: float
+
+    @classmethod
+    def read(cls, path: Path, raw: dict[str, Any], kind: str) -> Interface:
+        t = _Table(path, raw, f"interfaces.{kind}")
+        interface = cls(
+            kind, t.text("source"), t.number("plate_diameter"), t.number("thickness"),
+            t.number("bolt_count", integer=True), t.number("bolt_circle_diameter"), t.number("bolt_hole_diameter"),
+            t.number("counterbore_diameter"), t.number("counterbore_depth"), t.text("screw"), t.number("screw_length"),
+        )  # fmt: skip
+        if interface.bolt_circle_diameter + interface.counterbore_diameter >= interface.plate_diameter:
+            raise t.fail("bolt_circle_diameter", "a bolt circle whose counterbores fit inside plate_diameter")
+        if interface.counterbore_depth >= interface.thickness:
+            raise t.fail("counterbore_depth", f"less than thickness ({interface.thickness:g} mm)")
+        if interface.counterbore_diameter <= interface.bolt_hole_diameter:
+            raise t.fail("counterbore_diameter", "more than bolt_hole_diameter")
+        return interface
 
 
 @dataclass(frozen=True)
 class SegmentTemplate:
     """cad/leg_segment.toml, validated; lengths in mm, densities in kg/m^3."""
 
-    plate_diameter: float
-    thickness: float
-    bolt_count: int
-    bolt_circle_diameter: float
-    bolt_hole_diameter: float
-    collar_wall: float
+    output: Interface
+    housing: Interface
+    web_thickness: float
+    bracket_clearance: float
+    solid_wall: float
     socket_depth: float
+    collar_wall: float
+    tube_clearance: float
+    retention: str
+    set_screw: str
+    set_screw_hole: float
+    pin_diameter: float
+    glue_gap: float
     print_material: str
     print_density: float
     bed: tuple[float, float, float]
+    infill: int
+    orientation: str
     tube_material: str
     tube_density: float
+    kerf: float
 
     @classmethod
     def load(cls, path: Path | None = None) -> SegmentTemplate:
         path = path or data_root() / "cad" / "leg_segment.toml"
         raw = load_toml(path)
-
-        def number(section: str, key: str, integer: bool = False) -> Any:
-            value = raw.get(section, {}).get(key)
-            if value is None:
-                raise ConfigError(f"{path}: [{section}] {key} is missing")
-            if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
-                raise ConfigError(
-                    f"{path}: [{section}] {key} = {value!r}: expected {'an integer' if integer else 'a number'}"
-                )
-            if value <= 0:
-                raise ConfigError(f"{path}: [{section}] {key} = {value!r}: expected a positive value")
-            return value if integer else float(value)
-
-        bed = raw.get("print", {}).get("bed")
+        bracket, solid, tube = (_Table(path, raw, name) for name in ("bracket", "solid", "tube"))
+        printing, stock = _Table(path, raw, "print"), _Table(path, raw, "tube_stock")
+        bed = printing.table.get("bed")
         if not (
             isinstance(bed, list)
             and len(bed) == 3
             and all(isinstance(v, (int, float)) and v > 0 for v in bed)
         ):
             raise ConfigError(f"{path}: [print] bed = {bed!r}: expected three positive sizes in mm")
-        template = cls(
-            plate_diameter=number("interface", "plate_diameter"),
-            thickness=number("interface", "thickness"),
-            bolt_count=number("interface", "bolt_count", integer=True),
-            bolt_circle_diameter=number("interface", "bolt_circle_diameter"),
-            bolt_hole_diameter=number("interface", "bolt_hole_diameter"),
-            collar_wall=number("interface", "collar_wall"),
-            socket_depth=number("interface", "socket_depth"),
-            print_material=str(raw.get("print", {}).get("material", "printed")),
-            print_density=number("print", "density"),
+        return cls(
+            output=Interface.read(path, raw, "output"),
+            housing=Interface.read(path, raw, "housing"),
+            web_thickness=bracket.number("web_thickness"),
+            bracket_clearance=bracket.number("clearance"),
+            solid_wall=solid.number("wall"),
+            socket_depth=tube.number("socket_depth"),
+            collar_wall=tube.number("collar_wall"),
+            tube_clearance=tube.number("clearance"),
+            retention=tube.text("retention", RETENTIONS),
+            set_screw=tube.text("set_screw"),
+            set_screw_hole=tube.number("set_screw_hole"),
+            pin_diameter=tube.number("pin_diameter"),
+            glue_gap=tube.number("glue_gap"),
+            print_material=printing.text("material"),
+            print_density=printing.number("density"),
             bed=(float(bed[0]), float(bed[1]), float(bed[2])),
-            tube_material=str(raw.get("tube_stock", {}).get("material", "tube stock")),
-            tube_density=number("tube_stock", "density"),
+            infill=printing.number("infill", integer=True),
+            orientation=printing.text("orientation"),
+            tube_material=stock.text("material"),
+            tube_density=stock.number("density"),
+            kerf=stock.number("kerf"),
         )
-        if template.bolt_circle_diameter + template.bolt_hole_diameter >= template.plate_diameter:
-            raise ConfigError(
-                f"{path}: [interface] the bolt circle and its holes must fit inside plate_diameter"
-            )
-        return template
+
+
+@dataclass(frozen=True)
+class SegmentGeometry:
+    """What one fabricated link needs, in mm in its link frame: x along the segment from its
+    joint axis (x = 0) to the next (x = length), joint axes along y, the leg's plane at y = 0."""
+
+    length: float
+    tube_outer: float  # radius
+    tube_inner: float  # radius
+    proximal_actuator: tuple[float, float]  # (radius, half-length) of the actuator it bolts to
+    distal_actuator: tuple[float, float] | None  # the next joint's actuator; None: a foot
+    foot_radius: float | None
+
+    @property
+    def ends(self) -> tuple[str, str]:
+        return ("output", "foot" if self.foot_radius else "housing")
 
 
 @dataclass(frozen=True)
@@ -107,8 +191,12 @@ class Part:
     centre_to_centre: float  # mm, joint axis to joint axis (or to the foot centre)
     meshes: dict[str, trimesh.Trimesh]  # file stem -> mesh (one for solid, two for tube mode)
     cut_length: float | None  # mm of tube stock (tube mode)
-    mass: float  # kg, estimated, per segment
+    tube_span: tuple[float, float] | None  # mm, x of the tube's two ends in the segment (tube mode)
+    mass: float  # kg, per segment, from the meshes' volumes (and the stock tube's)
     overall_length: float  # mm, along the segment axis
+    geometry: SegmentGeometry
+    links: tuple[str, ...]  # the robot's links this part is
+    fasteners: tuple[tuple[str, float, int], ...]  # (screw, length mm or 0, count) per segment
 
     def fits_bed(self, bed: tuple[float, float, float]) -> bool:
         return all(_fits(mesh, bed) for mesh in self.meshes.values())
@@ -119,178 +207,424 @@ def _fits(mesh: trimesh.Trimesh, bed: tuple[float, float, float]) -> bool:
 
 
 # geometry --------------------------------------------------------------------------------------
-def _cylinder(radius: float, start: np.ndarray, end: np.ndarray) -> trimesh.Trimesh:
-    return trimesh.creation.cylinder(radius=radius, segment=np.array([start, end]), sections=SECTIONS)
+def _cylinder(radius: float, start: Any, end: Any) -> trimesh.Trimesh:
+    return trimesh.creation.cylinder(
+        radius=radius, segment=np.array([start, end], dtype=float), sections=SECTIONS
+    )
 
 
-def _x(value: float) -> np.ndarray:
-    return np.array([value, 0.0, 0.0])
+def _box(low: Any, high: Any) -> trimesh.Trimesh:
+    low, high = np.asarray(low, float), np.asarray(high, float)
+    return trimesh.creation.box(extents=high - low).apply_translation((low + high) / 2)
 
 
-def interface_plate(t: SegmentTemplate, at_x: float, holes: bool = True) -> trimesh.Trimesh:
-    """The round plate on the joint axis at x = at_x, normal along y, with its bolt holes."""
-    half = t.thickness / 2
-    plate = _cylinder(t.plate_diameter / 2, np.array([at_x, -half, 0]), np.array([at_x, half, 0]))
-    if not holes:
-        return plate
-    drills = [
-        _cylinder(
-            t.bolt_hole_diameter / 2,
-            np.array([at_x + r * math.cos(a), -half - 1, r * math.sin(a)]),
-            np.array([at_x + r * math.cos(a), half + 1, r * math.sin(a)]),
+def _union(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    return trimesh.boolean.union(meshes, engine="manifold")
+
+
+def _minus(mesh: trimesh.Trimesh, cutters: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    """`mesh` less every cutter (united first: a hole and its counterbore overlap)."""
+    return mesh.difference(_union(cutters), engine="manifold") if cutters else mesh
+
+
+def bolt_positions(interface: Interface, at_x: float) -> list[tuple[float, float]]:
+    """(x, z) of each bolt hole of an interface centred on the joint axis at x = at_x."""
+    r = interface.bolt_circle_diameter / 2
+    angles = (2 * math.pi * (k + 0.5) / interface.bolt_count for k in range(interface.bolt_count))
+    return [(at_x + r * math.cos(a), r * math.sin(a)) for a in angles]
+
+
+def _bracket(
+    t: SegmentTemplate, interface: Interface, g: SegmentGeometry, distal: bool
+) -> tuple[trimesh.Trimesh, list[trimesh.Trimesh], float]:
+    """An interface plate flat on an actuator face, its tongue and the web down to the leg's
+    plane; returns it, its drills (holes and counterbores) and the x where the web ends towards
+    the beam. The proximal plate sits on the +y face (the driving actuator's output), the distal
+    one on the -y face (the next actuator's housing)."""
+    radius, half = g.distal_actuator if distal else g.proximal_actuator
+    axis_x = g.length if distal else 0.0
+    toward = -1.0 if distal else 1.0  # from the joint axis towards the beam
+    side = -1.0 if distal else 1.0  # which actuator face
+    face, outer = side * half, side * (half + interface.thickness)
+    reach = radius + t.bracket_clearance + t.web_thickness  # the web's far side from the axis
+    w = g.tube_outer
+    y_low, y_high = sorted((face, outer))
+    plate = _cylinder(interface.plate_diameter / 2, [axis_x, y_low, 0], [axis_x, y_high, 0])
+    tongue = _box(
+        [min(axis_x, axis_x + toward * reach), y_low, -w], [max(axis_x, axis_x + toward * reach), y_high, w]
+    )
+    web_x = sorted((axis_x + toward * (reach - t.web_thickness), axis_x + toward * reach))
+    web_y = sorted((0.0, outer))
+    web = _box([web_x[0], web_y[0], -w], [web_x[1], web_y[1], w])
+    drills = []
+    for x, z in bolt_positions(interface, axis_x):
+        drills.append(_cylinder(interface.bolt_hole_diameter / 2, [x, y_low - 1, z], [x, y_high + 1, z]))
+        bore_start = outer - side * interface.counterbore_depth
+        drills.append(_cylinder(interface.counterbore_diameter / 2, [x, bore_start, z], [x, outer + side, z]))
+    return _union([plate, tongue, web]), drills, axis_x + toward * reach
+
+
+def solid_segment(t: SegmentTemplate, g: SegmentGeometry) -> trimesh.Trimesh:
+    """One printed segment: an output bracket, a hollow beam on the leg's plane, and a housing
+    bracket or the foot."""
+    near, near_drills, start = _bracket(t, t.output, g, distal=False)
+    bodies, drills = [near], list(near_drills)
+    if g.foot_radius:
+        end = g.length
+        bodies.append(
+            trimesh.creation.icosphere(subdivisions=4, radius=g.foot_radius).apply_translation(
+                [g.length, 0, 0]
+            )
         )
-        for r in [t.bolt_circle_diameter / 2]
-        for a in (2 * math.pi * (k + 0.5) / t.bolt_count for k in range(t.bolt_count))
-    ]
-    return plate.difference(trimesh.util.concatenate(drills), engine="manifold")
-
-
-def hole_volume(t: SegmentTemplate) -> float:
-    """mm^3 the bolt holes take out of one plate (of the faceted cylinders used)."""
-    r = t.bolt_hole_diameter / 2
-    polygon_area = 0.5 * SECTIONS * r * r * math.sin(2 * math.pi / SECTIONS)
-    return t.bolt_count * polygon_area * t.thickness
-
-
-def solid_segment(
-    t: SegmentTemplate, length: float, tube_outer: float, foot_radius: float | None
-) -> trimesh.Trimesh:
-    """One printed segment: interface at x = 0, tube to x = length, then an interface or the foot."""
-    parts = [interface_plate(t, 0.0), _cylinder(tube_outer, _x(0.0), _x(length))]
-    if foot_radius is None:
-        parts.append(interface_plate(t, length))
     else:
-        parts.append(
-            trimesh.creation.icosphere(subdivisions=4, radius=foot_radius).apply_translation(_x(length))
+        far, far_drills, end = _bracket(t, t.housing, g, distal=True)
+        bodies.append(far)
+        drills += far_drills
+    beam = _minus(
+        _cylinder(g.tube_outer, [start, 0, 0], [end, 0, 0]),
+        [_cylinder(g.tube_outer - t.solid_wall, [start - 1, 0, 0], [end + 1, 0, 0])],
+    )
+    return _minus(_union([*bodies, beam]), drills)
+
+
+def socket_bottoms(t: SegmentTemplate, g: SegmentGeometry) -> tuple[float, float]:
+    """x of where the tube's ends stop in the proximal and distal sockets (tube mode)."""
+    near = g.proximal_actuator[0] + t.bracket_clearance + t.web_thickness
+    if g.foot_radius:
+        return near, g.length - 0.5 * g.foot_radius
+    assert g.distal_actuator is not None
+    return near, g.length - (g.distal_actuator[0] + t.bracket_clearance + t.web_thickness)
+
+
+def _socket(
+    t: SegmentTemplate, g: SegmentGeometry, bottom: float, toward: float
+) -> tuple[trimesh.Trimesh, list[trimesh.Trimesh]]:
+    """A collar from a socket bottom at x = bottom along `toward`, with its bore and retention."""
+    mouth = bottom + toward * t.socket_depth
+    collar = _cylinder(g.tube_outer + t.collar_wall, [bottom, 0, 0], [mouth, 0, 0])
+    fit = t.glue_gap if t.retention == "glue" else t.tube_clearance
+    cutters = [_cylinder(g.tube_outer + fit / 2, [bottom, 0, 0], [mouth + toward, 0, 0])]
+    middle = bottom + toward * t.socket_depth / 2
+    top = g.tube_outer + t.collar_wall + 1
+    if t.retention == "set-screw":
+        cutters.append(_cylinder(t.set_screw_hole / 2, [middle, 0, 0], [middle, 0, top]))
+    elif t.retention == "pin":
+        cutters.append(_cylinder(t.pin_diameter / 2, [middle, 0, -top], [middle, 0, top]))
+    return collar, cutters
+
+
+def socketed_ends(t: SegmentTemplate, g: SegmentGeometry) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """Tube mode: the two printed ends, in the segment's frame (the tube runs between them)."""
+    near_bottom, far_bottom = socket_bottoms(t, g)
+    near, near_drills, _ = _bracket(t, t.output, g, distal=False)
+    collar, cutters = _socket(t, g, near_bottom, 1.0)
+    proximal = _minus(_union([near, collar]), near_drills + cutters)
+    if g.foot_radius:
+        far = trimesh.creation.icosphere(subdivisions=4, radius=g.foot_radius).apply_translation(
+            [g.length, 0, 0]
         )
-    return trimesh.boolean.union(parts, engine="manifold")
-
-
-def socketed_end(
-    t: SegmentTemplate, tube_outer: float, foot_radius: float | None
-) -> tuple[trimesh.Trimesh, float]:
-    """Tube mode: a printed interface (or foot) with a socket along +x for the tube stock, built
-    at x = 0; returns it and the distance from its axis to where the tube's end stops."""
-    stop = t.plate_diameter / 2 if foot_radius is None else foot_radius * 0.5
-    collar_end = stop + t.socket_depth
-    body = [
-        interface_plate(t, 0.0)
-        if foot_radius is None
-        else trimesh.creation.icosphere(subdivisions=4, radius=foot_radius),
-        _cylinder(tube_outer + t.collar_wall, _x(0.0), _x(collar_end)),
-    ]
-    socket = _cylinder(tube_outer, _x(stop), _x(collar_end + 1))
-    end = trimesh.boolean.union(body, engine="manifold").difference(socket, engine="manifold")
-    return end, stop
-
-
-def _mirror_x(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
-    """The same end facing -x (the far end of a segment), still outward-oriented."""
-    flipped = mesh.copy()
-    flipped.apply_transform(trimesh.transformations.rotation_matrix(math.pi, [0, 0, 1]))
-    return flipped
+        far_drills: list[trimesh.Trimesh] = []
+    else:
+        far, far_drills, _ = _bracket(t, t.housing, g, distal=True)
+    collar, cutters = _socket(t, g, far_bottom, -1.0)
+    distal = _minus(_union([far, collar]), far_drills + cutters)
+    return proximal, distal
 
 
 # parts of a design -----------------------------------------------------------------------------
+def segment_geometry(model: RobotModel, link: str) -> SegmentGeometry:
+    """A fabricated link's geometry from the robot model: its length, its tube, the actuators at
+    its two joints (or its foot)."""
+    spec = model.description.link(link)
+    outer, inner = (r * 1000 for r in next(p.size for p in spec.parts if p.shape == "tube"))
+    driving = next(j for j in model.joints if j.child == link)
+    following = next((j for j in model.joints if j.parent == link), None)
+    feet = [p.size[0] * 1000 for p in spec.parts if p.name == "foot"]
+
+    def actuator(joint: Any) -> tuple[float, float]:
+        return joint.actuator.radius * 1000, joint.actuator.length * 500
+
+    return SegmentGeometry(
+        length=model.link(link).length * 1000,
+        tube_outer=outer,
+        tube_inner=inner,
+        proximal_actuator=actuator(driving),
+        distal_actuator=None if feet else actuator(following),
+        foot_radius=feet[0] if feet else None,
+    )
+
+
 def design_parts(design: Design, robot: str, template: SegmentTemplate, mode: str) -> list[Part]:
     """One Part per distinct fabricated link (robot.toml `fabricated = true`): the same link of
-    the limbs of one group (a left/right pair) is the same part (it is symmetric about its x-z
-    plane), so Daisy's quantities are 2 each. A link's tube and foot come from its parts."""
+    the limbs of one group (a left/right pair) is the same part (a mirrored leg takes it turned
+    over), so Daisy's quantities are 2 each."""
     if mode not in MODES:
         raise LabError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
-    description = RobotModel(design, robot).description
-    if not description.fabricated:
+    model = RobotModel(design, robot)
+    if not model.description.fabricated:
         raise LabError(
-            f"robot {robot} has no fabricated links ({description.path} marks none `fabricated = true`): "
+            f"robot {robot} has no fabricated links ({model.description.path} marks none `fabricated = true`): "
             "nothing to export"
         )
-    model = RobotModel(design, robot)
     same_part: dict[tuple[str, str], list[str]] = {}  # (group, link in the limb) -> links
     for spec in model.description.links:
         if spec.fabricated:
             local = spec.name.rpartition("/")[2]
             same_part.setdefault((spec.group or spec.limb or spec.name, local), []).append(spec.name)
     parts = []
-    for (pair, segment), legs in same_part.items():
-        spec = model.description.link(legs[0])
-        tube_outer, tube_inner = (r * 1000 for r in next(p.size for p in spec.parts if p.shape == "tube"))
-        feet = [p.size[0] * 1000 for p in spec.parts if p.name == "foot"]
-        length = model.link(legs[0]).length * 1000
-        foot_radius = feet[0] if feet else None
-        name = f"{pair}-{segment}"
-        far = foot_radius if foot_radius else template.plate_diameter / 2
-        overall = length + template.plate_diameter / 2 + far
+    for (pair, segment), links in same_part.items():
+        g = segment_geometry(model, links[0])
+        name, n = f"{pair}-{segment}", len(links)
+        fasteners = [(template.output.screw, template.output.screw_length, template.output.bolt_count)]
+        if not g.foot_radius:
+            fasteners.append(
+                (template.housing.screw, template.housing.screw_length, template.housing.bolt_count)
+            )
         if mode == "solid":
-            mesh = solid_segment(template, length, tube_outer, foot_radius)
-            meshes = {f"{name}-x{len(legs)}": mesh}
+            mesh = solid_segment(template, g)
+            meshes = {f"{name}-x{n}": mesh}
             mass = mesh.volume * 1e-9 * template.print_density
-            cut = None
+            cut, span = None, None
         else:
-            near, near_stop = socketed_end(template, tube_outer, None)
-            far_end, far_stop = socketed_end(template, tube_outer, foot_radius)
-            cut = length - near_stop - far_stop
+            near_bottom, far_bottom = socket_bottoms(template, g)
+            cut, span = far_bottom - near_bottom, (near_bottom, far_bottom)
             if cut <= 0:
                 raise LabError(
-                    f"{name}: a {length:.1f} mm segment is too short for tube mode; use --mode solid"
+                    f"{name}: a {g.length:.1f} mm segment is too short for tube mode; use --mode solid"
                 )
-            meshes = {
-                f"{name}-proximal-x{len(legs)}": near,
-                f"{name}-{'foot' if foot_radius else 'distal'}-x{len(legs)}": _mirror_x(far_end),
-            }
-            tube_volume = math.pi * (tube_outer**2 - tube_inner**2) * cut
-            mass = (
-                near.volume + far_end.volume
-            ) * 1e-9 * template.print_density + tube_volume * 1e-9 * template.tube_density
-        parts.append(Part(name, pair, segment, len(legs), length, meshes, cut, mass, overall))
+            proximal, distal = socketed_ends(template, g)
+            meshes = {f"{name}-proximal-x{n}": proximal, f"{name}-{g.ends[1]}-x{n}": distal}
+            tube_volume = math.pi * (g.tube_outer**2 - g.tube_inner**2) * cut
+            mass = (proximal.volume + distal.volume) * 1e-9 * template.print_density
+            mass += tube_volume * 1e-9 * template.tube_density
+            if template.retention == "set-screw":
+                fasteners.append((template.set_screw, 0.0, 2))
+            elif template.retention == "pin":
+                fasteners.append((f"{template.pin_diameter:g} mm dowel pin through the tube", 0.0, 2))
+        far = g.foot_radius or template.housing.plate_diameter / 2
+        overall = g.length + template.output.plate_diameter / 2 + far
+        parts.append(
+            Part(
+                name,
+                pair,
+                segment,
+                n,
+                g.length,
+                meshes,
+                cut,
+                span,
+                mass,
+                overall,
+                g,
+                tuple(links),
+                tuple(fasteners),
+            )
+        )
     return parts
 
 
-# files ------------------------------------------------------------------------------------------
-def bom_rows(parts: list[Part], template: SegmentTemplate) -> list[dict[str, Any]]:
-    return [
+# the bill of materials ---------------------------------------------------------------------------
+def bill_of_materials(
+    parts: list[Part], template: SegmentTemplate, model: RobotModel, mode: str
+) -> dict[str, Any]:
+    """What a workshop orders and makes for one design: printed parts, tube stock, fasteners,
+    the joint-limit offsets the controller applies, and the assembly order."""
+    printed = [
         {
+            "file": stem,
             "part": p.name,
-            "leg pair": p.pair,
             "quantity": p.quantity,
-            "centre-to-centre (mm)": round(p.centre_to_centre, 2),
-            "overall length (mm)": round(p.overall_length, 2),
-            "tube cut length (mm)": "" if p.cut_length is None else round(p.cut_length, 2),
-            "estimated mass (kg)": round(p.mass, 4),
-            "fits printer bed": "yes" if p.fits_bed(template.bed) else "no",
-            "files": " ".join(sorted(p.meshes)),
+            "material": template.print_material,
+            "infill_percent": template.infill,
+            "orientation": template.orientation,
+            "mass_kg": round(mesh.volume * 1e-9 * template.print_density, 4),
+            "fits_bed": p.fits_bed(template.bed),
         }
         for p in parts
+        for stem, mesh in sorted(p.meshes.items())
     ]
+    stock = [
+        {
+            "part": p.name,
+            "profile": f"{2 * p.geometry.tube_outer:g} x {p.geometry.tube_outer - p.geometry.tube_inner:g} mm round tube",
+            "material": template.tube_material,
+            "cut_length_mm": round(p.cut_length, 2),
+            "quantity": p.quantity,
+        }
+        for p in parts
+        if p.cut_length is not None
+    ]
+    fasteners: dict[tuple[str, float], int] = {}
+    for p in parts:
+        for item, length, count in p.fasteners:
+            fasteners[(item, length)] = fasteners.get((item, length), 0) + count * p.quantity
+    offsets = [
+        {
+            "parameter": parameter.name,
+            "value_rad": value,
+            "joints": [t.element for t in targets],
+            "meaning": "software: the controller shifts these joints' limits by this much; nothing to build",
+        }
+        for parameter, targets, value in zip(
+            model.design.space.parameters, model.design.space.targets, model.design.values
+        )
+        if targets[0].attribute == "offset"
+    ]
+    return {
+        "mode": mode,
+        "segments": [
+            {
+                "part": p.name,
+                "pair": p.pair,
+                "segment": p.segment,
+                "quantity": p.quantity,
+                "links": list(p.links),
+                "ends": list(p.geometry.ends),
+                "centre_to_centre_mm": round(p.centre_to_centre, 2),
+                "overall_length_mm": round(p.overall_length, 2),
+                "mass_kg": round(p.mass, 4),
+            }
+            for p in parts
+        ],
+        "printed": printed,
+        "tube_stock": stock,
+        "tube_stock_total_mm": round(
+            sum((s["cut_length_mm"] + template.kerf) * s["quantity"] for s in stock), 1
+        ),
+        "fasteners": [
+            {"item": item, "length_mm": length or None, "count": count}
+            for (item, length), count in sorted(fasteners.items())
+        ],
+        "joint_limit_offsets": offsets,
+        "interfaces": {i.kind: i.source for i in (template.output, template.housing)},
+        "assembly_order": assembly_order(parts, template, mode),
+    }
 
 
-def _bom_csv(rows: list[dict[str, Any]]) -> bytes:
+def assembly_order(parts: list[Part], template: SegmentTemplate, mode: str) -> list[str]:
+    steps = []
+    if mode == "tube":
+        steps.append(f"Cut the tube stock to the cut lengths ({template.kerf:g} mm kerf per cut); deburr.")
+        how = {
+            "set-screw": f"tap each collar's hole and lock the tube with {template.set_screw}",
+            "pin": f"drill the tube through each collar's {template.pin_diameter:g} mm hole and pin it",
+            "glue": "glue the tube in (the bore leaves the adhesive's gap)",
+        }[template.retention]
+        steps.append(f"Push each tube into its proximal and distal ends, to the socket bottoms; {how}.")
+    steps += [
+        f"Bolt each segment's output plate (flat face down) to the output of the actuator that drives it, "
+        f"with {template.output.bolt_count} x {template.output.screw} {template.output.screw_length:g} mm.",
+        f"Bolt each upper segment's distal plate to the housing of the next actuator, with "
+        f"{template.housing.bolt_count} x {template.housing.screw} {template.housing.screw_length:g} mm.",
+        "A right-hand (mirrored) leg takes the same part turned over.",
+        "Set the joint-limit offsets in the controller (software, listed below); then record the "
+        "measured lengths with `coadapt-lab design as-built`.",
+    ]
+    return steps
+
+
+def _bom_csv(bom: dict[str, Any]) -> bytes:
+    """One row per item to make or order: kind, item, quantity, length, material, detail."""
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["kind", "item", "quantity", "length_mm", "material", "detail"])
+    for row in bom["printed"]:
+        writer.writerow(["printed", row["file"], row["quantity"], "", row["material"],
+                         f"{row['infill_percent']}% infill; {row['mass_kg']} kg; fits bed: {'yes' if row['fits_bed'] else 'no'}"])  # fmt: skip
+    for row in bom["tube_stock"]:
+        writer.writerow(
+            ["tube", row["part"], row["quantity"], row["cut_length_mm"], row["material"], row["profile"]]
+        )
+    for row in bom["fasteners"]:
+        writer.writerow(["fastener", row["item"], row["count"], row["length_mm"] or "", "", ""])
+    for row in bom["joint_limit_offsets"]:
+        writer.writerow(
+            [
+                "software",
+                row["parameter"],
+                "",
+                "",
+                "",
+                f"{row['value_rad']:+.4f} rad on {' '.join(row['joints'])}",
+            ]
+        )
     return buffer.getvalue().encode()
 
 
-def _bom_md(rows: list[dict[str, Any]], label: str, mode: str, template: SegmentTemplate) -> bytes:
-    header = list(rows[0])
+def _table(rows: list[dict[str, Any]], columns: list[str]) -> list[str]:
+    def cell(value: Any) -> str:
+        return (
+            " / ".join(map(str, value))
+            if isinstance(value, list)
+            else "yes"
+            if value is True
+            else "no"
+            if value is False
+            else str(value)
+        )
+
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    return lines + ["| " + " | ".join(cell(r[c]) for c in columns) + " |" for r in rows]
+
+
+def _bom_md(bom: dict[str, Any], label: str, template: SegmentTemplate) -> bytes:
     lines = [
-        f"# Parts for {label} ({mode} mode)",
+        f"# Parts for {label} ({bom['mode']} mode)",
         "",
-        f"Printed in {template.print_material}; tube stock {template.tube_material}. Millimetres.",
+        "Millimetres; masses from the meshes' volumes.",
         "",
-        "| " + " | ".join(header) + " |",
-        "|" + "---|" * len(header),
     ]
-    lines += ["| " + " | ".join(str(r[h]) for h in header) + " |" for r in rows]
-    if any(r["fits printer bed"] == "no" for r in rows):
+    lines += [
+        "## Segments",
+        "",
+        *_table(
+            bom["segments"],
+            ["part", "quantity", "ends", "centre_to_centre_mm", "overall_length_mm", "mass_kg"],
+        ),
+    ]
+    lines += [
+        "",
+        f"## Printed parts ({template.print_material})",
+        "",
+        *_table(bom["printed"], ["file", "quantity", "infill_percent", "mass_kg", "fits_bed"]),
+    ]
+    lines += ["", f"Orientation: {template.orientation}."]
+    if not all(r["fits_bed"] for r in bom["printed"]):
+        lines += [
+            f"Some parts do not fit the {' x '.join(f'{v:g}' for v in template.bed)} mm bed: use `--mode tube`."
+        ]
+    if bom["tube_stock"]:
         lines += [
             "",
-            f"Some parts do not fit the {' x '.join(f'{v:g}' for v in template.bed)} mm bed: "
-            "use `--mode tube` to print only the ends and cut the tube from stock.",
+            "## Tube stock",
+            "",
+            *_table(bom["tube_stock"], ["part", "profile", "cut_length_mm", "quantity"]),
         ]
+        lines += [
+            "",
+            f"Order at least {bom['tube_stock_total_mm']:g} mm of {template.tube_material} ({template.kerf:g} mm kerf per cut).",
+        ]
+    lines += ["", "## Fasteners", "", *_table(bom["fasteners"], ["item", "length_mm", "count"])]
+    if bom["joint_limit_offsets"]:
+        lines += ["", "## Joint-limit offsets (software, nothing to build)", ""]
+        lines += _table(bom["joint_limit_offsets"], ["parameter", "value_rad", "joints"])
+    if bom["assembly_problems"]:
+        lines += ["", "## Assembly check: problems", ""] + [
+            f"- {problem}" for problem in bom["assembly_problems"]
+        ]
+    else:
+        lines += [
+            "",
+            "Assembly check: the parts go together standing, clear of the actuators, and neighbouring legs do not meet in the commanded joint ranges (sampled poses).",
+        ]
+    lines += ["", "## Interfaces", ""] + [f"- {kind}: {source}" for kind, source in bom["interfaces"].items()]
+    lines += ["", "## Assembly", ""] + [
+        f"{i}. {step}" for i, step in enumerate(bom["assembly_order"], start=1)
+    ]
     return ("\n".join(lines) + "\n").encode()
 
 
+# files ------------------------------------------------------------------------------------------
 def write_parts(
     design: Design,
     label: str,
@@ -299,23 +633,28 @@ def write_parts(
     fmt: str = "stl",
     mode: str = "solid",
     template: SegmentTemplate | None = None,
-) -> tuple[list[Part], list[dict[str, Any]]]:
-    """Build everything first, then write into a temporary folder and swap it into place: an
-    error writes nothing and a reader never sees half the parts."""
+) -> tuple[list[Part], dict[str, Any]]:
+    """Build everything and check the assembly first, then write into a temporary folder and swap
+    it into place: an error writes nothing and a reader never sees half the parts. Returns the
+    parts and the bill of materials (with the assembly check's problems)."""
+    from coadapt_lab.assembly import assembly_problems, assembly_scene
+
     if fmt not in FORMATS:
         raise LabError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
     if out_dir.exists() and not out_dir.is_dir():
         raise LabError(f"--out {out_dir}: is a file; expected a folder")
     template = template or SegmentTemplate.load()
     parts = design_parts(design, robot, template, mode)
-    rows = bom_rows(parts, template)
     model = RobotModel(design, robot)
+    bom = bill_of_materials(parts, template, model, mode)
+    bom["assembly_problems"] = assembly_problems(model, parts)
     files = {
         f"{stem}.{fmt}": _mesh_bytes(mesh, fmt) for p in parts for stem, mesh in sorted(p.meshes.items())
     }
-    files["bom.csv"] = _bom_csv(rows)
-    files["bom.md"] = _bom_md(rows, label, mode, template)
-    files["assembly.glb"] = posed_scene(model, model.stand_pose).export(file_type="glb")
+    files["bom.csv"] = _bom_csv(bom)
+    files["bom.md"] = _bom_md(bom, label, template)
+    files["bom.json"] = (json.dumps(bom, indent=1) + "\n").encode()
+    files["assembly.glb"] = assembly_scene(model, parts).export(file_type="glb")
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     try:
@@ -333,7 +672,7 @@ def write_parts(
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
-    return parts, rows
+    return parts, bom
 
 
 def _mesh_bytes(mesh: trimesh.Trimesh, fmt: str) -> bytes:

@@ -1,11 +1,11 @@
 """Triangle meshes of a robot model's links, from the same primitives as its URDF: what the
-rerun recordings draw and what the assembly preview of export-parts shows."""
+rerun recordings draw and what the assembly preview of export-parts shows of the links the
+workshop does not make."""
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
 import trimesh
 
 from coadapt_lab.robot import RobotModel, Shape
@@ -32,14 +32,3 @@ def shape_mesh(shape: Shape) -> trimesh.Trimesh:
 def link_meshes(model: RobotModel) -> dict[str, trimesh.Trimesh]:
     """link name -> its shapes as one mesh, in the link's frame."""
     return {link.name: trimesh.util.concatenate([shape_mesh(s) for s in link.shapes]) for link in model.links}
-
-
-def posed_scene(
-    model: RobotModel, joint_positions: np.ndarray, base_pose: np.ndarray | None = None
-) -> trimesh.Scene:
-    """The robot as a scene, every link placed by forward kinematics."""
-    frames = model.forward_kinematics(joint_positions, base_pose)
-    scene = trimesh.Scene()
-    for name, mesh in link_meshes(model).items():
-        scene.add_geometry(mesh, node_name=name, geom_name=name, transform=frames[name])
-    return scene

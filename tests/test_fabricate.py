@@ -1,7 +1,12 @@
-"""export-parts: closed meshes whose axis-to-axis length is the simulated link length, real bolt
-holes, a BOM that adds up, the bed-fit flag, byte-identical output, and clean refusals."""
+"""export-parts: parts a workshop can assemble. Closed one-body meshes whose axis-to-axis length
+is the simulated link length; bolt holes that are open and mating faces that are flat; sockets
+with the template's clearance; masses from the meshes; a bill of materials that adds up; an
+assembly check that passes on the stock design and names the parts of a constructed clash;
+byte-identical output; clean refusals."""
 
 import hashlib
+import json
+import math
 
 import numpy as np
 import pytest
@@ -9,7 +14,9 @@ from conftest import assert_user_error, run_cli
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coadapt_lab.fabricate import SegmentTemplate, design_parts, hole_volume, interface_plate, write_parts
+from coadapt_lab.assembly import assembly_problems
+from coadapt_lab.designs import DesignSpace
+from coadapt_lab.fabricate import SegmentTemplate, bolt_positions, design_parts, write_parts
 from coadapt_lab.project import start_design
 from coadapt_lab.resources import data_root
 from coadapt_lab.robot import RobotModel
@@ -23,52 +30,132 @@ def unit_designs():
 
 @given(unit_designs(), st.sampled_from(["solid", "tube"]))
 @settings(max_examples=6, deadline=None)
-def test_every_mesh_is_closed_and_spans_the_simulated_link_length(space, unit, mode):
+def test_every_mesh_is_one_closed_body_spanning_the_simulated_link_length(space, unit, mode):
     design = space.validate(space.from_unit(unit))
     model = RobotModel(design, "daisy")
     parts = design_parts(design, "daisy", TEMPLATE, mode)
     assert sum(p.quantity for p in parts) == 12
-    half_plate = TEMPLATE.plate_diameter / 2
     for part in parts:
         for mesh in part.meshes.values():
             assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0
-            assert len(mesh.faces) == len(mesh.nondegenerate_faces())
-        simulated = (
-            model.link(
-                f"{'leg1' if part.pair == 'front' else 'leg3' if part.pair == 'middle' else 'leg5'}/{part.segment}"
-            ).length
-            * 1000
-        )
+            assert mesh.body_count == 1
+        simulated = model.link(part.links[0]).length * 1000
         assert abs(part.centre_to_centre - simulated) < 0.05
         if mode == "solid":
             (mesh,) = part.meshes.values()
-            far = model.foot_radius * 1000 if part.segment == "lower" else half_plate
-            axis_to_axis = (mesh.bounds[1, 0] - far) - (mesh.bounds[0, 0] + half_plate)
+            far = part.geometry.foot_radius or TEMPLATE.housing.plate_diameter / 2
+            axis_to_axis = (mesh.bounds[1, 0] - far) - (
+                mesh.bounds[0, 0] + TEMPLATE.output.plate_diameter / 2
+            )
             assert abs(axis_to_axis - simulated) < 0.05
-            assert abs(mesh.extents[0] - part.overall_length) < 0.05
+            assert mesh.volume * 1e-9 * TEMPLATE.print_density == pytest.approx(part.mass, rel=1e-9)
         else:
-            ends = sum(m.extents[0] for m in part.meshes.values())
-            sockets = 2 * TEMPLATE.socket_depth
-            assert part.cut_length > 0 and abs(part.cut_length + ends - sockets - part.overall_length) < 0.05
+            assert part.cut_length > 0 and part.tube_span[1] - part.tube_span[0] == pytest.approx(
+                part.cut_length
+            )
 
 
-def test_the_bolt_holes_take_out_their_volume():
-    solid = interface_plate(TEMPLATE, 0.0, holes=False)
-    drilled = interface_plate(TEMPLATE, 0.0)
-    assert solid.volume - drilled.volume == pytest.approx(hole_volume(TEMPLATE), rel=0.01)
-    assert drilled.is_watertight
+def _hits(mesh, origin, direction) -> bool:
+    return bool(mesh.ray.intersects_any(np.array([origin], float), np.array([direction], float))[0])
 
 
-def test_a_segment_longer_than_the_bed_is_flagged_and_tube_mode_fits(space):
-    long = space.from_mapping({"front_upper": 0.5}, base=space.original())
-    solid = {p.name: p.fits_bed(TEMPLATE.bed) for p in design_parts(long, "daisy", TEMPLATE, "solid")}
-    assert solid["front-upper"] is False
-    tube = {p.name: p.fits_bed(TEMPLATE.bed) for p in design_parts(long, "daisy", TEMPLATE, "tube")}
-    assert tube["front-upper"] is True
-    short = space.from_mapping(
-        {n: 0.15 for n in space.names if not n.endswith("offset")}, base=space.original()
+@pytest.mark.parametrize("mode", ["solid", "tube"])
+def test_bolt_holes_are_open_and_the_material_around_them_is_there(space, mode):
+    """A ray along the joint axis through each hole of each plate meets nothing; one 3 mm off the
+    hole meets the plate (so the test can fail)."""
+    parts = design_parts(space.original(), "daisy", TEMPLATE, mode)
+    upper = next(p for p in parts if p.segment == "upper")
+    mesh = next(iter(upper.meshes.values())) if mode == "solid" else None
+    g = upper.geometry
+    for interface, at_x, part_mesh in (
+        (TEMPLATE.output, 0.0, mesh or upper.meshes["front-upper-proximal-x2"]),
+        (TEMPLATE.housing, g.length, mesh or upper.meshes["front-upper-housing-x2"]),
+    ):
+        for x, z in bolt_positions(interface, at_x):
+            assert not _hits(part_mesh, [x, -200, z], [0, 1, 0]), (interface.kind, x, z)
+            off = interface.bolt_hole_diameter / 2 + 3.0
+            assert _hits(part_mesh, [x + off * math.copysign(1, x - at_x), -200, z], [0, 1, 0])
+
+
+def test_each_plate_leaves_its_mating_face_flat(space):
+    """Nothing of the segment crosses the plane an actuator face lies in, over the plate's disc;
+    the face itself is there."""
+    (upper,) = [
+        p for p in design_parts(space.original(), "daisy", TEMPLATE, "solid") if p.name == "front-upper"
+    ]
+    (mesh,) = upper.meshes.values()
+    g = upper.geometry
+    for at_x, face, side, interface in (
+        (0.0, g.proximal_actuator[1], 1.0, TEMPLATE.output),
+        (g.length, -g.distal_actuator[1], -1.0, TEMPLATE.housing),
+    ):
+        on_disc = np.hypot(mesh.vertices[:, 0] - at_x, mesh.vertices[:, 2]) <= interface.plate_diameter / 2
+        beyond = side * (mesh.vertices[on_disc, 1] - face) < -1e-6
+        assert not beyond.any()  # nothing towards the actuator
+        assert np.isclose(mesh.vertices[on_disc, 1], face).sum() >= 3 * interface.bolt_count
+
+
+@pytest.mark.parametrize(
+    "retention, gap", [("set-screw", TEMPLATE.tube_clearance), ("glue", TEMPLATE.glue_gap)]
+)
+def test_sockets_take_the_tube_with_the_templates_clearance(space, retention, gap):
+    from dataclasses import replace
+
+    template = replace(TEMPLATE, retention=retention)
+    (lower,) = [
+        p for p in design_parts(space.original(), "daisy", template, "tube") if p.name == "front-lower"
+    ]
+    socket = lower.meshes["front-lower-proximal-x2"]
+    middle = lower.tube_span[0] + template.socket_depth / 2
+    # from the tube's axis downwards (away from the set-screw hole): the bore's wall
+    distance = socket.ray.intersects_location(np.array([[middle, 0, 0]]), np.array([[0, 0, -1.0]]))[0]
+    bore = np.abs(distance[:, 2]).min()
+    expected = lower.geometry.tube_outer + gap / 2
+    assert bore == pytest.approx(expected * math.cos(math.pi / 64), abs=0.02)  # the 64-gon's inner radius
+    assert (bore - lower.geometry.tube_outer) > 0  # the tube fits
+
+
+def test_the_bill_of_materials_adds_up(space, tmp_path):
+    design = space.from_mapping({"front_base_offset": 0.1}, base=space.original())
+    _, bom = write_parts(design, "design-0001", "daisy", tmp_path / "tube", mode="tube")
+    bolts = sum(f["count"] for f in bom["fasteners"] if f["item"] == TEMPLATE.output.screw)
+    assert bolts == 12 * TEMPLATE.output.bolt_count + 6 * TEMPLATE.housing.bolt_count
+    assert sum(f["count"] for f in bom["fasteners"] if f["item"] == TEMPLATE.set_screw) == 24
+    total = sum((s["cut_length_mm"] + TEMPLATE.kerf) * s["quantity"] for s in bom["tube_stock"])
+    assert bom["tube_stock_total_mm"] == pytest.approx(total, abs=0.1) and total > 0
+    assert {s["profile"] for s in bom["tube_stock"]} == {"30 x 2 mm round tube"}
+    offsets = {o["parameter"]: o["value_rad"] for o in bom["joint_limit_offsets"]}
+    assert offsets["front_base_offset"] == 0.1 and bom["assembly_problems"] == []
+    text = (tmp_path / "tube" / "bom.md").read_text()
+    assert "Joint-limit offsets (software" in text and "Order at least" in text
+    rows = (tmp_path / "tube" / "bom.csv").read_text().splitlines()
+    assert rows[0] == "kind,item,quantity,length_mm,material,detail"
+    assert sum(int(r.split(",")[2]) for r in rows if r.startswith("printed,")) == 24  # two ends per segment
+    assert json.loads((tmp_path / "tube" / "bom.json").read_text())["fasteners"] == bom["fasteners"]
+
+
+def test_the_assembly_check_passes_on_the_stock_design_and_names_the_parts_of_a_clash(
+    space, tmp_path, monkeypatch
+):
+    stock = space.original()
+    assert assembly_problems(RobotModel(stock), design_parts(stock, "daisy", TEMPLATE, "solid")) == []
+    # a data-only variant of Daisy with the left middle leg mounted 20 degrees from the front one
+    text = (
+        (data_root() / "hardware" / "daisy" / "robot.toml")
+        .read_text()
+        .replace('name = "daisy"', 'name = "crowded"', 1)
     )
-    assert all(p.fits_bed(TEMPLATE.bed) for p in design_parts(short, "daisy", TEMPLATE, "solid"))
+    middle = 'name = "leg3"\ntemplate = "leg"\nmount = "chassis"\ngroup = "middle"\nmirrored = false\nmount_radius = 0.1875\nmount_angle_deg = 90.0'
+    assert middle in text
+    (tmp_path / "crowded").mkdir()
+    (tmp_path / "crowded" / "robot.toml").write_text(text.replace(middle, middle.replace("90.0", "50.0")))
+    monkeypatch.setenv("COADAPT_LAB_ROBOTS", str(tmp_path))
+    crowded = DesignSpace.for_robot("crowded").original()
+    problems = assembly_problems(
+        RobotModel(crowded, "crowded"), design_parts(crowded, "crowded", TEMPLATE, "solid")
+    )
+    assert problems and all("leg1" in p and "leg3" in p for p in problems)
+    assert any("leg1/lower (front-lower) hits leg3/lower (middle-lower)" in p for p in problems)
 
 
 def digests(folder):
@@ -82,18 +169,21 @@ def test_the_same_design_gives_byte_identical_files(space, tmp_path, fmt):
     write_parts(design, "design-0001", "daisy", tmp_path / "b", fmt)
     first = digests(tmp_path / "a")
     assert first == digests(tmp_path / "b")
-    assert {"bom.csv", "bom.md", "assembly.glb", f"rear-lower-x2.{fmt}"} <= set(first)
+    assert {"bom.csv", "bom.md", "bom.json", "assembly.glb", f"rear-lower-x2.{fmt}"} <= set(first)
 
 
-def test_the_cli_writes_the_parts_folder_and_the_bom(project):
+def test_the_cli_writes_the_parts_and_a_table_that_is_never_cut_in_a_pipe(project):
     start_design(project, project.design_space.original().as_dict(), "initial")
-    result = run_cli("export-parts", "--json", "-p", str(project.root))
+    result = run_cli("export-parts", "-p", str(project.root))
     assert result.returncode == 0, result.stderr
     folder = project.root / "parts" / "design-0001"
     assert (folder / "front-upper-x2.stl").is_file() and (folder / "assembly.glb").is_file()
-    bom = (folder / "bom.csv").read_text().splitlines()
-    assert len(bom) == 7 and sum(int(line.split(",")[2]) for line in bom[1:]) == 12
+    header = next(line for line in result.stdout.splitlines() if "part" in line and "quantity" in line)
+    assert "centre-to-centre (mm)" in header and "mass (kg)" in header  # whole, not "centre-to-ce…"
+    assert "fasteners: 72 x M3 ISO 4762 socket head 10 mm" in result.stdout
     assert "do not fit the printer bed; try --mode tube" in result.stderr
+    as_json = json.loads(run_cli("export-parts", "--json", "--mode", "tube", "-p", str(project.root)).stdout)
+    assert as_json["mode"] == "tube" and len(as_json["tube_stock"]) == 6
 
 
 def test_bad_input_is_refused_and_nothing_is_written(project, tmp_path):
@@ -110,8 +200,15 @@ def test_bad_input_is_refused_and_nothing_is_written(project, tmp_path):
     assert_user_error(run_cli("export-parts", "--out", str(a_file), "-p", root), "is a file")
     broken = tmp_path / "segment.toml"
     text = (data_root() / "cad" / "leg_segment.toml").read_text()
-    broken.write_text(text.replace("thickness = 8.0", "thickness = -8.0"))
-    assert_user_error(run_cli("export-parts", "--template", str(broken), "-p", root), "thickness", "positive")
-    broken.write_text(text.replace("bolt_count = 4\n", ""))
-    assert_user_error(run_cli("export-parts", "--template", str(broken), "-p", root), "bolt_count is missing")
+    for change, needles in (
+        (("thickness = 8.0", "thickness = -8.0"), ("[interfaces.output] thickness", "positive")),
+        (("bolt_count = 4\n", ""), ("bolt_count is missing",)),
+        (('retention = "set-screw"', 'retention = "tape"'), ("[tube] retention", "set-screw or pin or glue")),
+        (
+            ("counterbore_depth = 3.5", "counterbore_depth = 9.0"),
+            ("counterbore_depth", "less than thickness"),
+        ),
+    ):
+        broken.write_text(text.replace(*change, 1))
+        assert_user_error(run_cli("export-parts", "--template", str(broken), "-p", root), *needles)
     assert list((project.root / "parts").iterdir()) == [] and not (tmp_path / "policy.onnx").exists()

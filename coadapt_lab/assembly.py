@@ -1,0 +1,181 @@
+"""The exported parts put together where the robot model puts its links, and a check that they
+can be: no two parts intersect standing, no part cuts into an actuator, and neighbouring legs do
+not collide anywhere in the joint ranges the design commands (sampled poses). Also the assembly
+preview (assembly.glb): the model's other links with the exported parts in place.
+
+Parts are built in their link's frame in mm (fabricate.py); a mirrored leg takes the same part
+turned over, i.e. reflected through the link's x-z plane.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import combinations
+
+import numpy as np
+import trimesh
+
+from coadapt_lab.fabricate import SECTIONS, Part
+from coadapt_lab.robot import RobotModel, rpy_matrix
+from coadapt_lab.robot_meshes import link_meshes
+
+OVERLAP_MM3 = 1.0  # an intersection smaller than this is two faces bolted together
+N_POSES = 16  # sampled poses for the check of neighbouring legs
+REFLECT_Y = np.diag([1.0, -1.0, 1.0, 1.0])
+
+
+@dataclass(frozen=True)
+class Body:
+    name: str  # e.g. "leg3/upper" or "leg3/elbow actuator"
+    link: str  # the link it rides on
+    limb: str | None
+    mesh: trimesh.Trimesh  # mm, in the link's frame
+
+
+def part_bodies(model: RobotModel, parts: list[Part]) -> list[Body]:
+    """Every exported part once per link it is (reflected on a mirrored limb); in tube mode the
+    printed ends and the cut tube between them."""
+    mirrored = {limb.name: limb.mirrored for limb in model.limbs}
+    bodies = []
+    for part in parts:
+        meshes = dict(part.meshes)
+        if part.tube_span is not None:
+            near, far = part.tube_span
+            g = part.geometry
+            meshes[f"{part.name} tube"] = trimesh.creation.annulus(
+                r_min=g.tube_inner, r_max=g.tube_outer, segment=[[near, 0, 0], [far, 0, 0]], sections=SECTIONS
+            )
+        whole = trimesh.util.concatenate(list(meshes.values()))  # separate closed pieces
+        for link in part.links:
+            limb = model.description.link(link).limb
+            placed = whole.copy()
+            if limb and mirrored[limb]:
+                placed.apply_transform(REFLECT_Y)
+            bodies.append(Body(f"{link} ({part.name})", link, limb, placed))
+    return bodies
+
+
+def actuator_bodies(model: RobotModel) -> list[Body]:
+    """The actuators of the description as cylinders in their links' frames (mm)."""
+    bodies = []
+    for spec in model.description.links:
+        for k, part in enumerate(spec.parts):
+            if part.actuator is None:
+                continue
+            origin = np.asarray(model._part_origin(spec.name, part)) * 1000
+            mesh = trimesh.creation.cylinder(
+                radius=part.actuator.radius * 1000, height=part.actuator.length * 1000, sections=SECTIONS
+            )
+            placement = np.eye(4)
+            placement[:3, :3] = (
+                rpy_matrix(part.rpy) @ trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0])[:3, :3]
+            )
+            placement[:3, 3] = origin
+            mesh.apply_transform(placement)
+            limb = spec.limb or _limb_at(model, origin / 1000)
+            bodies.append(
+                Body(f"{spec.name} actuator {k + 1} ({part.actuator.model})", spec.name, limb, mesh)
+            )
+    return bodies
+
+
+def _limb_at(model: RobotModel, point: np.ndarray) -> str | None:
+    """The limb whose mount point this is (a base actuator sits on the chassis at its limb's mount)."""
+    frames = model.forward_kinematics(model.stand_pose)
+    for limb in model.limbs:
+        first = next(j for j in model.joints if j.name.startswith(f"{limb.name}/"))
+        if np.allclose(frames[first.child][:3, 3], point, atol=1e-9):
+            return limb.name
+    return None
+
+
+def _placed(body: Body, frames: dict[str, np.ndarray]) -> trimesh.Trimesh:
+    transform = frames[body.link].copy()
+    transform[:3, 3] *= 1000  # the frames are in m, the parts in mm
+    return body.mesh.copy().apply_transform(transform)
+
+
+def _overlap(a: trimesh.Trimesh, b: trimesh.Trimesh) -> float:
+    """mm^3 two closed meshes share (0 unless their boxes overlap)."""
+    low, high = np.maximum(a.bounds[0], b.bounds[0]), np.minimum(a.bounds[1], b.bounds[1])
+    if np.any(high <= low):
+        return 0.0
+    both = trimesh.boolean.intersection([a, b], engine="manifold")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return float(both.volume) if len(both.faces) else 0.0
+
+
+def assembly_problems(
+    model: RobotModel, parts: list[Part], n_poses: int = N_POSES, seed: int = 0
+) -> list[str]:
+    """What stops the parts going together: each problem names the two bodies and the pose."""
+    parts_ = part_bodies(model, parts)
+    actuators = actuator_bodies(model)
+    problems = []
+    standing = model.forward_kinematics(model.stand_pose)
+    placed = {b.name: _placed(b, standing) for b in parts_ + actuators}
+    for a, b in combinations(parts_, 2):
+        volume = _overlap(placed[a.name], placed[b.name])
+        if volume > OVERLAP_MM3:
+            problems.append(f"{a.name} and {b.name} intersect standing ({volume:.0f} mm³)")
+    for part in parts_:
+        for actuator in actuators:
+            volume = _overlap(placed[part.name], placed[actuator.name])
+            if volume > OVERLAP_MM3:
+                problems.append(f"{part.name} cuts into {actuator.name} standing ({volume:.0f} mm³)")
+    problems += _neighbour_collisions(model, parts_, actuators, n_poses, seed)
+    return problems
+
+
+def _neighbours(model: RobotModel) -> list[tuple[str, str]]:
+    """Pairs of limbs mounted next to each other on the same side (by mount angle)."""
+    frames = model.forward_kinematics(np.zeros(model.n_joints))
+    angle = {}
+    for limb in model.limbs:
+        first = next(j for j in model.joints if j.name.startswith(f"{limb.name}/"))
+        x, y = frames[first.child][:2, 3]
+        angle[limb.name] = float(np.arctan2(y, x))
+    order = sorted(angle, key=angle.get)  # type: ignore[arg-type]
+    return [(a, b) for a, b in zip(order, order[1:] + order[:1]) if a != b]
+
+
+def _neighbour_collisions(
+    model: RobotModel, parts: list[Body], actuators: list[Body], n_poses: int, seed: int
+) -> list[str]:
+    rng = np.random.default_rng(seed)
+    low, high = model.action_low, model.action_high
+    found: dict[tuple[str, str], str] = {}
+    bodies = parts + actuators
+    for a_limb, b_limb in _neighbours(model):
+        mine = [b for b in parts if b.limb == a_limb]
+        theirs = [b for b in bodies if b.limb == b_limb and b.link != model.description.root]
+        for _ in range(n_poses):
+            q = rng.uniform(low, high)
+            frames = model.forward_kinematics(q)
+            for a in mine:
+                for b in theirs:
+                    if (a.name, b.name) in found:
+                        continue
+                    volume = _overlap(_placed(a, frames), _placed(b, frames))
+                    if volume > OVERLAP_MM3:
+                        pose = ", ".join(
+                            f"{n}={v:+.2f}"
+                            for n, v in zip(model.joint_names, q)
+                            if n.startswith((a_limb, b_limb))
+                        )
+                        found[(a.name, b.name)] = f"{a.name} hits {b.name} at {pose} rad ({volume:.0f} mm³)"
+    return list(found.values())
+
+
+def assembly_scene(model: RobotModel, parts: list[Part]) -> trimesh.Scene:
+    """assembly.glb: the standing robot, metres, its fabricated links drawn as the parts."""
+    frames = model.forward_kinematics(model.stand_pose)
+    fabricated = {link for part in parts for link in part.links}
+    scene = trimesh.Scene()
+    for name, mesh in link_meshes(model).items():
+        if name not in fabricated:
+            scene.add_geometry(mesh, node_name=name, geom_name=name, transform=frames[name])
+    for body in part_bodies(model, parts):
+        mesh = body.mesh.copy().apply_scale(0.001)
+        scene.add_geometry(mesh, node_name=body.name, geom_name=body.name, transform=frames[body.link])
+    return scene
