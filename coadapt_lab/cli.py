@@ -84,6 +84,8 @@ def parse_params(pairs: list[str] | None) -> dict[str, str]:
         name, sep, value = pair.partition("=")
         if not sep or not name.strip():
             raise InvalidDesign(f"--param {pair!r}: expected NAME=VALUE")
+        if name.strip() in params:
+            raise InvalidDesign(f"--param {name.strip()} is given twice: expected each parameter once")
         params[name.strip()] = value.strip()
     return params
 
@@ -95,7 +97,7 @@ def init(
     robot: Annotated[
         str, typer.Option(help="Robot description: hardware/NAME or $COADAPT_LAB_ROBOTS/NAME.")
     ] = "daisy",
-    seed: Annotated[int, typer.Option(help="Project seed: every random choice derives from it.")] = 0,
+    seed: Annotated[int, typer.Option(min=0, help="Project seed: every random choice derives from it.")] = 0,
     preset: Annotated[str, typer.Option(help="paper (the paper's budgets) or quick.")] = "paper",
     as_json: JsonOption = False,
 ) -> None:
@@ -354,7 +356,7 @@ def progress_bars(descriptions: tuple[str, ...], quiet: bool) -> Iterator[list[A
 @app.command()
 def train(
     updates: Annotated[
-        int, typer.Option(help="Extra individual and population updates after catching up.")
+        int, typer.Option(min=0, help="Extra individual and population updates after catching up.")
     ] = 0,
     project: ProjectOption = None,
     wait: WaitOption = False,
@@ -418,10 +420,10 @@ def next_design(
     as_json: JsonOption = False,
 ) -> None:
     """Propose the next prototype (Algorithm 1) and make it the current design."""
-    from coadapt_lab.propose.proposer import ProposalOptions, propose_next
-    from coadapt_lab.recording import record_proposals, recording_on
+    with writing(project, wait) as opened:  # the lock first: a second writer is refused at once
+        from coadapt_lab.propose.proposer import ProposalOptions, propose_next
+        from coadapt_lab.recording import record_proposals, recording_on
 
-    with writing(project, wait) as opened:
         config = opened.config.proposal
         options = ProposalOptions(
             strategy=_choice("--strategy", strategy or config.strategy, ("q", "sim", "random")),
@@ -775,7 +777,7 @@ def run(
     preset: Annotated[
         Optional[str], typer.Option(help="Create the project (-p DIR) with this preset if it does not exist.")
     ] = None,
-    seed: Annotated[int, typer.Option(help="Seed of a project created here.")] = 0,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of a project created here.")] = 0,
     no_record: Annotated[bool, typer.Option("--no-record", help="Write no rerun recordings.")] = False,
     project: ProjectOption = None,
     wait: WaitOption = False,

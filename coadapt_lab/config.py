@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field, fields, replace
@@ -259,8 +260,8 @@ def _check_type(value: Any, expected: Any) -> Any:
             raise TypeError("an integer")
         return value
     if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise TypeError("a number")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise TypeError("a finite number")
         return float(value)
     if kind is str:
         if not isinstance(value, str):
@@ -275,9 +276,16 @@ def parse_config(text: str, path: Path) -> Config:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    if not raw:
+        raise ConfigError(f"{path}: empty: expected the sections `coadapt-lab init` writes")
     sections = _section_types()
     built: dict[str, Any] = {}
     for name, value in raw.items():
+        if not isinstance(value, dict):
+            line = _line_of(text, name, None) or next(
+                (n for n, line in enumerate(text.splitlines(), 1) if line.strip().startswith(name)), 0
+            )
+            raise ConfigError(f"{path}:{line}: {name} = {value!r}: expected a [{name}] table")
         if name == "provenance":
             built["provenance"] = {str(k): str(v) for k, v in value.items()}
             continue
@@ -374,6 +382,18 @@ def _check_values(config: Config, path: Path, text: str) -> None:
             fail("ingest", key, "a tolerance >= 0")
     if config.sim.episode_steps < 1:
         fail("sim", "episode_steps", "a positive integer")
+    if config.project.seed < 0:
+        fail("project", "seed", "an integer >= 0")
+    for key in ("pso_particles", "pso_iterations", "sim_particles", "sim_iterations", "novelty_neighbours"):
+        if getattr(config.proposal, key) < 1:
+            fail("proposal", key, "a positive integer")
+    for key in ("min_episodes_to_exploit", "infeasible_distance", "min_clearance"):
+        if getattr(config.proposal, key) < 0:
+            fail("proposal", key, "a value >= 0")
+    for key in ("n_initial_designs", "episodes_initial_design", "episodes_per_design", "individual_buffer_capacity",
+                "population_buffer_capacity", "checkpoints_keep"):  # fmt: skip
+        if getattr(config.schedule, key) < 1:
+            fail("schedule", key, "a positive integer")
 
 
 def read_config(path: Path) -> Config:
@@ -381,6 +401,8 @@ def read_config(path: Path) -> Config:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: byte {exc.start} is not UTF-8: expected a UTF-8 TOML file") from None
     return parse_config(text, path)
 
 

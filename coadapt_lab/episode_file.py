@@ -12,6 +12,7 @@ import io
 import json
 import math
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,15 @@ from coadapt_lab.tasks import Task
 
 FORMAT_VERSION = 1
 ACTION_SLACK = 1e-6  # float rounding allowed beyond [-1, 1]
-FLOAT_KINDS = ("f",)
+FLOAT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+FIELDS = ("format_version", "observations", "actions", "rewards", "base_poses", "terminated", "truncated",
+          "control_hz", "metadata")  # fmt: skip
+MAX_METADATA_BYTES = 64 * 1024
+MAX_METADATA_DEPTH = 16
+MAX_CONTROL_HZ = 10_000.0
+MAX_DESIGN_ID = 2**31 - 1
+QUATERNION_SLACK = 1e-3  # |q| may differ from 1 by this (float32 rounding, a tracker's noise)
+MAX_POSITION_M = 1e4  # a base further than 10 km from the origin is a unit error
 
 
 @dataclass(frozen=True)
@@ -39,6 +48,15 @@ class EpisodeLayout:
     max_steps: int
     control_hz: float  # the project's control rate (sim.control_hz)
     yaw_index: int | None  # where base/yaw is in the observation, if the robot observes it
+    # (n_obs,) physical ranges of each observation (joint limits with a margin, speeds with a
+    # factor, heights): a value outside is a unit or sign error, not a trial
+    observation_low: tuple[float, ...] = ()
+    observation_high: tuple[float, ...] = ()
+    observation_names: tuple[str, ...] = ()
+
+    def member_cap(self) -> int:
+        """Bytes the largest member of a valid file can hold (the observations at the most steps)."""
+        return (self.max_steps + 1) * max(self.n_obs, 7) * 8 + MAX_METADATA_BYTES + 1024
 
 
 RATE_POLICIES = ("check", "resample", "force")  # a file at another control rate: refused, converted, taken
@@ -62,12 +80,7 @@ def read_episode_file(path: Path, layout: EpisodeLayout, task: Task, rate: str =
 
     if not path.is_file():
         raise fail("no such file" if not path.exists() else "not a file: expected an .npz episode file")
-    try:
-        data = path.read_bytes()
-        with np.load(io.BytesIO(data), allow_pickle=False) as archive:
-            fields = {name: archive[name] for name in archive.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise fail(f"not a readable .npz episode file ({exc})") from None
+    fields = _read_members(path, layout, fail)
     for name in (
         "format_version",
         "observations",
@@ -108,8 +121,9 @@ def read_episode_file(path: Path, layout: EpisodeLayout, task: Task, rate: str =
     terminated = _scalar(fields["terminated"], "terminated", bool, fail)
     truncated = _scalar(fields["truncated"], "truncated", bool, fail)
     control_hz = _scalar(fields["control_hz"], "control_hz", float, fail)
-    if not control_hz > 0:
-        raise fail(f"control_hz = {control_hz}: expected a positive rate in Hz")
+    if not 0 < control_hz <= MAX_CONTROL_HZ:
+        raise fail(f"control_hz = {control_hz}: expected a positive rate in Hz, at most {MAX_CONTROL_HZ:g}")
+    _check_ranges(observations, base_poses, layout, fail)
     if "rewards" in fields:
         rewards = _floats(fields["rewards"], "rewards", fail)
         if rewards.shape != (n_steps,):
@@ -150,11 +164,111 @@ def read_episode_file(path: Path, layout: EpisodeLayout, task: Task, rate: str =
 
 
 def _floats(array: np.ndarray, name: str, fail: Any) -> np.ndarray:
-    if array.dtype.kind not in FLOAT_KINDS:
+    """The array as it will be stored (float32), checked there: a value finite in float64 but
+    beyond float32 would be stored as inf."""
+    if array.dtype not in FLOAT_DTYPES:
         raise fail(f"{name} has dtype {array.dtype}: expected float32 or float64")
     if not np.all(np.isfinite(array)):
         raise fail(f"{name} holds NaN or inf: expected finite numbers")
-    return array
+    with np.errstate(over="ignore"):
+        stored = array.astype(np.float32)
+    if not np.all(np.isfinite(stored)):
+        raise fail(
+            f"{name} holds values beyond float32 (up to {float(np.abs(array).max()):.3g}): expected physical values"
+        )
+    return stored
+
+
+def _read_members(path: Path, layout: EpisodeLayout, fail: Any) -> dict[str, np.ndarray]:
+    """The archive's arrays, read with bounds: the zip directory is checked before any member is
+    read (names, encryption, compression, declared sizes), and each member is read no further
+    than the largest a valid file needs, so a small file cannot unpack into gigabytes."""
+    cap = layout.member_cap()
+    try:
+        if path.stat().st_size > 16 * cap:
+            raise fail(
+                f"the file is {path.stat().st_size} bytes: expected at most {16 * cap} (ingest.max_episode_steps)"
+            )
+        archive = zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile, ValueError) as exc:
+        raise fail(f"not a readable .npz episode file ({exc})") from None
+    fields: dict[str, np.ndarray] = {}
+    with archive:
+        for info in archive.infolist():
+            name = info.filename.removesuffix(".npy")
+            if not info.filename.endswith(".npy") or name not in FIELDS or name in fields:
+                raise fail(
+                    f"member {info.filename[:60]!r}: expected one .npy member per field ({', '.join(FIELDS)})"
+                )
+            if info.flag_bits & 0x1:
+                raise fail(f"member {info.filename}: encrypted: expected a plain .npz")
+            if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+                raise fail(
+                    f"member {info.filename}: compression method {info.compress_type}: expected stored or deflated"
+                )
+            if info.file_size > cap:
+                raise fail(
+                    f"member {info.filename} declares {info.file_size} bytes: expected at most {cap} "
+                    "(the largest episode ingest.max_episode_steps allows)"
+                )
+            try:
+                with archive.open(info) as member:
+                    raw = member.read(cap + 1)
+                if len(raw) > cap:
+                    raise fail(f"member {info.filename} holds more than its declared size")
+                _check_npy_header(raw, info.filename, fail)
+                fields[name] = np.load(io.BytesIO(raw), allow_pickle=False)
+            except (
+                OSError,
+                ValueError,
+                EOFError,
+                zipfile.BadZipFile,
+                zlib.error,
+                RuntimeError,
+                MemoryError,
+            ) as exc:
+                raise fail(f"member {info.filename}: not readable .npy data ({str(exc)[:80]})") from None
+            if not isinstance(fields[name], np.ndarray):
+                raise fail(f"member {info.filename}: expected one array, not an archive")
+    return fields
+
+
+def _check_npy_header(raw: bytes, member: str, fail: Any) -> None:
+    """The .npy header's shape must fit the bytes that follow it (numpy would allocate the
+    declared shape first)."""
+    stream = io.BytesIO(raw)
+    version = np.lib.format.read_magic(stream)
+    read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+    shape, _, dtype = read(stream)
+    needed = math.prod(shape) * dtype.itemsize
+    if needed > len(raw) - stream.tell():
+        raise fail(
+            f"member {member}: not readable .npy data (its header declares shape {shape[:3]} but it holds {len(raw)} bytes)"
+        )
+
+
+def _check_ranges(
+    observations: np.ndarray, base_poses: np.ndarray | None, layout: EpisodeLayout, fail: Any
+) -> None:
+    """Physical ranges (docs/episode-format.md): a value outside is a unit or sign error."""
+    if layout.observation_low:
+        low, high = np.asarray(layout.observation_low), np.asarray(layout.observation_high)
+        outside = (observations < low) | (observations > high)
+        if outside.any():
+            step, column = (int(v) for v in np.argwhere(outside)[0])
+            raise fail(
+                f"observations[{step}] {layout.observation_names[column]} = {observations[step, column]:.4g}: "
+                f"expected within [{low[column]:.4g}, {high[column]:.4g}] (docs/episode-format.md, ranges)"
+            )
+    if base_poses is not None:
+        norms = np.linalg.norm(base_poses[:, 3:7].astype(np.float64), axis=1)
+        if np.any(np.abs(norms - 1.0) > QUATERNION_SLACK):
+            step = int(np.argmax(np.abs(norms - 1.0)))
+            raise fail(
+                f"base_poses[{step}] quaternion has norm {norms[step]:.4g}: expected a unit quaternion (x, y, z, w)"
+            )
+        if np.any(np.abs(base_poses[:, :3]) > MAX_POSITION_M):
+            raise fail(f"base_poses hold a position beyond {MAX_POSITION_M:g} m: expected metres")
 
 
 def _scalar(array: np.ndarray, name: str, kind: type, fail: Any) -> Any:
@@ -164,13 +278,32 @@ def _scalar(array: np.ndarray, name: str, kind: type, fail: Any) -> Any:
     return kind(array.item())
 
 
+def _depth(value: Any) -> int:
+    """How deeply JSON containers nest (iteratively: a bomb must not exhaust the stack)."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, (dict, list)):
+            deepest = max(deepest, depth)
+            if depth <= MAX_METADATA_DEPTH:
+                stack.extend(
+                    (child, depth + 1) for child in (item.values() if isinstance(item, dict) else item)
+                )
+    return deepest
+
+
 def _metadata(array: np.ndarray, layout: EpisodeLayout, fail: Any) -> dict[str, Any]:
     if array.shape != () or array.dtype.kind != "U":
         raise fail("metadata: expected a JSON object stored as one string")
+    text = str(array.item())
+    if len(text.encode()) > MAX_METADATA_BYTES:
+        raise fail(f"metadata is {len(text.encode())} bytes: expected at most {MAX_METADATA_BYTES}")
     try:
-        metadata = json.loads(str(array.item()))
-    except json.JSONDecodeError as exc:
-        raise fail(f"metadata is not valid JSON ({exc})") from None
+        metadata = json.loads(text)
+    except (json.JSONDecodeError, RecursionError, ValueError) as exc:
+        raise fail(f"metadata is not valid JSON ({str(exc)[:80]})") from None
+    if _depth(metadata) > MAX_METADATA_DEPTH:
+        raise fail(f"metadata nests deeper than {MAX_METADATA_DEPTH} levels: expected a flat JSON object")
     if not isinstance(metadata, dict):
         raise fail("metadata: expected a JSON object")
     robot = metadata.get("robot")
@@ -178,12 +311,16 @@ def _metadata(array: np.ndarray, layout: EpisodeLayout, fail: Any) -> dict[str, 
         raise fail(f"metadata.robot = {robot!r}: expected {layout.robot!r} (this project's robot)")
     design_id = metadata.get("design_id")
     if design_id is not None and (
-        not isinstance(design_id, int) or isinstance(design_id, bool) or design_id < 1
+        not isinstance(design_id, int) or isinstance(design_id, bool) or not 1 <= design_id <= MAX_DESIGN_ID
     ):
-        raise fail(f"metadata.design_id = {design_id!r}: expected a design id such as 7")
+        raise fail(f"metadata.design_id = {str(design_id)[:24]}: expected a design id such as 7")
     design = metadata.get("design")
     if design is not None and (
-        not isinstance(design, dict) or not all(isinstance(v, (int, float)) for v in design.values())
+        not isinstance(design, dict)
+        or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) < 1e6 and math.isfinite(v)
+            for v in design.values()
+        )
     ):
         raise fail("metadata.design: expected an object of parameter names to values in SI units")
     return metadata

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import logging
 import os
 import platform
 import shutil
@@ -24,6 +25,8 @@ from coadapt_lab.files import atomic_write_bytes
 from coadapt_lab.propose.schedule import episode_budget
 from coadapt_lab.robot_description import RobotDescription, robot_description
 from coadapt_lab.store import Store
+
+log = logging.getLogger("coadapt_lab")
 
 CONFIG_NAME = "coadapt.toml"
 DB_NAME = "coadapt.db"
@@ -114,6 +117,7 @@ class Project:
             handle.truncate()
             handle.write(str(os.getpid()))
             handle.flush()
+            self.remove_debris()
             try:
                 yield
             finally:
@@ -123,6 +127,25 @@ class Project:
                 fcntl.flock(handle, fcntl.LOCK_UN)
         finally:
             handle.close()
+
+    def remove_debris(self) -> list[Path]:
+        """What a crash can leave, removed by the next writer (it holds the lock, so nothing is
+        being written): temporary files of atomic writes, staging folders of export-parts, and
+        checkpoint files the database never registered (a checkpoint counts once registered).
+        Returns what was removed."""
+        removed: list[Path] = []
+        for folder in (self.networks_dir, self.root / "recordings"):
+            removed += [p for p in folder.rglob(".*.tmp") if p.is_file()]
+        registered = {row["path"] for row in self.store.checkpoints("agent")}
+        removed += [p for p in self.networks_dir.glob("checkpoint-*.pt") if p.name not in registered]
+        for path in removed:
+            path.unlink(missing_ok=True)
+        staging = [p for p in self.parts_dir.glob(".*") if p.is_dir()] if self.parts_dir.is_dir() else []
+        for folder in staging:
+            shutil.rmtree(folder, ignore_errors=True)
+        if removed or staging:
+            log.warning("removed %d files left by an interrupted command", len(removed) + len(staging))
+        return removed + staging
 
 
 def is_project(path: Path) -> bool:

@@ -149,7 +149,7 @@ class RunForward(Task):
     kind: ClassVar[str] = "run-forward"
     scale: float = 0.1  # the paper's 1/10
     alive_bonus: float = 0.0  # paid per step while upright (Walker, Hopper: 1)
-    min_height: float = float("-inf")  # m: the torso must be above this to earn (Walker: 0.8)
+    min_height: float = -1000.0  # m: the torso must be above this to earn (Walker: 0.8; default: no gate)
     pitch_penalty: float = 0.0  # per rad of torso pitch (Walker, Hopper: 0.1)
 
     def rewards(self, base_poses: np.ndarray, control_hz: float) -> np.ndarray:

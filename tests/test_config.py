@@ -62,3 +62,49 @@ def test_an_unknown_matmul_precision_is_rejected_with_its_line():
         ConfigError, match=rf":{line}: sac.matmul_precision = 'fp8': expected auto, float32 or bfloat16"
     ):
         parse_config(text, PATH)
+
+
+@pytest.mark.parametrize("robot", ["daisy", "half-cheetah", "walker", "hopper"])
+def test_every_robots_config_reads_back_identically(robot):
+    config = make_config(robot, 3, "quick")
+    assert parse_config(to_toml(config), PATH) == config
+
+
+@pytest.mark.parametrize(
+    "change, needle",
+    [
+        (("lr = 0.0003", "lr = nan"), "sac.lr = nan: expected a finite number"),
+        (("as_built_tolerance_m = 0.01", "as_built_tolerance_m = nan"), "as_built_tolerance_m"),
+        (
+            ("pso_particles = 700", "pso_particles = 0"),
+            "proposal.pso_particles = 0: expected a positive integer",
+        ),
+        (("pso_iterations = 250", "pso_iterations = -5"), "pso_iterations = -5"),
+        (("seed = 0", "seed = -1"), "project.seed = -1: expected an integer >= 0"),
+        (("episodes_per_design = 100", "episodes_per_design = 0"), "episodes_per_design = 0"),
+    ],
+)
+def test_nonsense_in_a_config_is_one_line_naming_the_key(change, needle):
+    text = to_toml(make_config("daisy", 0, "paper"))
+    assert change[0] in text
+    with pytest.raises(ConfigError, match=None) as caught:
+        parse_config(text.replace(*change, 1), PATH)
+    message = str(caught.value)
+    assert needle in message and "\n" not in message
+
+
+@pytest.mark.parametrize("section", ["sac", "provenance", "allowed_values"])
+def test_a_scalar_where_a_table_belongs_is_one_line(section):
+    with pytest.raises(ConfigError, match=rf"{section} = 5: expected a \[{section}\] table"):
+        parse_config(f'{section} = 5\n[project]\nrobot = "daisy"\n', PATH)
+
+
+def test_an_empty_or_non_utf8_config_is_refused(tmp_path):
+    from coadapt_lab.config import read_config
+
+    with pytest.raises(ConfigError, match="empty"):
+        parse_config("", PATH)
+    path = tmp_path / "coadapt.toml"
+    path.write_bytes(b"[sac]\nlr = 0.1 \xff\n")
+    with pytest.raises(ConfigError, match="not UTF-8"):
+        read_config(path)

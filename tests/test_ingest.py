@@ -74,7 +74,8 @@ def episode_arrays(rng, n_steps=15):
     poses[:, 6] = 1.0
     poses[:, 0] = np.linspace(0, 0.3, n_steps + 1)  # walks 0.3 m along +x, its heading
     poses[:, 2] = 0.24  # with the chassis up at its standing height
-    observations = rng.normal(size=(n_steps + 1, 43)).astype(np.float32)
+    observations = (0.1 * rng.normal(size=(n_steps + 1, 43))).astype(np.float32)
+    observations[:, 42] += 0.24  # the chassis height
     observations[0, 41] = 0.0  # yaw counts from the start's heading (docs/conventions.md)
     return Episode(
         observations=observations,

@@ -213,7 +213,10 @@ def test_adding_a_robot_is_a_data_only_change(tmp_path):
     assert status["robot"] == "stick" and status["totals"]["episodes"] == 1, status
     exported = run_cli("export-parts", "-p", str(lab), "--out", str(tmp_path / "parts"), "--json", env=env)
     assert exported.returncode == 0, exported.stderr
-    assert sorted(part["part"] for part in json.loads(exported.stdout)["segments"]) == ["left-bar", "right-bar"]
+    assert sorted(part["part"] for part in json.loads(exported.stdout)["segments"]) == [
+        "left-bar",
+        "right-bar",
+    ]
     unknown = run_cli("init", str(tmp_path / "other"), "--robot", "spot", env=env)
     assert "stick" in unknown.stderr and "daisy" in unknown.stderr
 
