@@ -17,6 +17,10 @@ class ProjectLocked(LabError):
     """Another writer holds the project lock."""
 
 
+class ProjectReadOnly(LabError):
+    pass
+
+
 class ConfigError(LabError):
     """coadapt.toml (or a hardware/cad description) is malformed; the message names key and line."""
 

@@ -20,7 +20,7 @@ from typing import Any
 from coadapt_lab import __version__
 from coadapt_lab.config import Config, make_config, read_config, to_toml
 from coadapt_lab.designs import DesignSpace
-from coadapt_lab.errors import ProjectExists, ProjectLocked, ProjectNotFound
+from coadapt_lab.errors import ProjectExists, ProjectLocked, ProjectNotFound, ProjectReadOnly
 from coadapt_lab.files import atomic_write_bytes
 from coadapt_lab.propose.schedule import episode_budget
 from coadapt_lab.robot_description import RobotDescription, robot_description
@@ -65,7 +65,9 @@ class Project:
         self.root = root
         self.config: Config = read_config(root / CONFIG_NAME)
         self.design_space = DesignSpace.for_robot(self.config.project.robot)
-        self.store = Store(root / DB_NAME)
+        # a project on a read-only disk or share opens for reading; writers are refused in lock()
+        self.read_only = not (os.access(root, os.W_OK) and os.access(root / DB_NAME, os.W_OK))
+        self.store = Store(root / DB_NAME, read_only=self.read_only)
 
     @property
     def description(self) -> RobotDescription:
@@ -100,6 +102,10 @@ class Project:
     @contextmanager
     def lock(self, wait: bool = False) -> Iterator[None]:
         """Exclusive writer lock. The OS drops it when the holder dies, so it is never stale."""
+        if self.read_only:
+            raise ProjectReadOnly(
+                f"{self.root} is read-only: this command writes to the project (status, design show, view and report read it)"
+            )
         path = self.root / LOCK_NAME
         handle = open(path, "a+")
         try:

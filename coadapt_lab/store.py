@@ -7,6 +7,7 @@ event log. The schema evolves only through the named migrations below, never edi
 from __future__ import annotations
 
 import json
+import sqlite3
 from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -18,7 +19,7 @@ import sqlite_utils
 from sqlite_utils import Migrations
 
 from coadapt_lab.episodes import ARRAY_NAMES, Episode
-from coadapt_lab.errors import NotFound
+from coadapt_lab.errors import NotFound, ProjectReadOnly
 from coadapt_lab.tasks import Task, WalkForward, WalkSummary
 
 ORIGINS = ("initial", "exploit", "explore", "manual", "baseline")
@@ -190,8 +191,23 @@ def _design_row(row: dict[str, Any]) -> DesignRow:
 class Store:
     """Typed queries over coadapt.db. Every multi-row write runs inside one transaction."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, read_only: bool = False):
+        """Open the store; `read_only` opens it without writing a byte (a project on a read-only
+        disk or share), for the commands that only read."""
         self.path = path
+        if read_only:
+            uri = path.resolve().as_uri()
+            try:
+                self.db = sqlite_utils.Database(sqlite3.connect(f"{uri}?mode=ro", uri=True))
+                self.db.execute("select 1 from sqlite_master").fetchall()
+            except sqlite3.OperationalError:  # WAL files that cannot be created on a read-only disk
+                self.db = sqlite_utils.Database(sqlite3.connect(f"{uri}?immutable=1", uri=True))
+            self.db.execute("PRAGMA busy_timeout=10000")
+            if migrations.pending(self.db):
+                raise ProjectReadOnly(
+                    f"{path}: written by an older coadapt-lab and read-only: open it writable once to upgrade it"
+                )
+            return
         self.db = sqlite_utils.Database(path)
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA foreign_keys=ON")
