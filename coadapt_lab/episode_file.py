@@ -36,6 +36,7 @@ MAX_CONTROL_HZ = 10_000.0
 MAX_DESIGN_ID = 2**31 - 1
 QUATERNION_SLACK = 1e-3  # |q| may differ from 1 by this (float32 rounding, a tracker's noise)
 MAX_POSITION_M = 1e4  # a base further than 10 km from the origin is a unit error
+MAX_REWARD = 1e4  # per step: the tasks pay about 1 (docs/task.md); more would swamp the critic
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,10 @@ def read_episode_file(path: Path, layout: EpisodeLayout, task: Task, rate: str =
         rewards = _floats(fields["rewards"], "rewards", fail)
         if rewards.shape != (n_steps,):
             raise fail(f"rewards has shape {rewards.shape}: expected ({n_steps},)")
+        if np.any(np.abs(rewards) > MAX_REWARD):
+            raise fail(
+                f"rewards reach {float(np.abs(rewards).max()):.3g}: expected at most {MAX_REWARD:g} a step"
+            )
     elif base_poses is not None:
         rewards = task.rewards(base_poses.astype(np.float64), control_hz)
     else:

@@ -41,7 +41,9 @@ def spawn_cli(*args: str) -> subprocess.Popen:
     )
 
 
-def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None) -> subprocess.CompletedProcess:
+def run_cli(
+    *args: str, cwd: Path | None = None, env: dict | None = None, timeout: float = 120
+) -> subprocess.CompletedProcess:
     """Run the real console entry point in a subprocess, as a user would."""
     full_env = cli_env(env)
     return subprocess.run(
@@ -50,7 +52,7 @@ def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None) -> sub
         env=full_env,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=timeout,
     )
 
 

@@ -167,3 +167,54 @@ def test_the_refused_files_leave_a_valid_file_importable(lab, tmp_path):
     result = run_cli("ingest-episodes", str(path), "-p", str(lab), "--no-train")
     assert result.returncode == 0, result.stderr
     assert json.loads(run_cli("status", "-p", str(lab), "--json").stdout)["totals"]["episodes"] == 1
+
+
+def test_rewards_beyond_any_task_are_refused(lab, tmp_path):
+    fields = _good(tmp_path)
+    _refused(
+        lab,
+        _npz(tmp_path / "r.npz", {**fields, "rewards": np.full(8, 1e5, np.float32)}),
+        "rewards reach 1e+05",
+    )
+
+
+def test_training_that_turns_the_networks_non_finite_is_undone(tmp_path, caplog):
+    """Defence in depth: an episode stored before these checks (1e39 rewards stored as inf) must not brick
+    the project: its round is skipped, the networks stay as they were and keep learning after."""
+    import torch
+    from conftest import configure
+
+    from coadapt_lab.ingest import store_episode
+    from coadapt_lab.learn.learner import Learner
+
+    with init_project(tmp_path / "lab", robot="daisy", seed=0, preset="quick") as project:
+        project = configure(project, sac__hidden_size=16, sac__batch_size=8,
+                            schedule__individual_updates_per_episode=4, schedule__population_policy_episodes=0)  # fmt: skip
+        start_design(project, project.design_space.original().as_dict(), "initial")
+        fields = _good(tmp_path)
+        sane = Episode(
+            fields["observations"],
+            fields["actions"],
+            np.zeros(8, np.float32),
+            False,
+            True,
+            fields["base_poses"],
+        )
+        first = store_episode(project, 1, sane)
+        learner = Learner.open(project)
+        learner.catch_up()
+        before = {k: v.clone() for k, v in learner.agent.individual.actor.state_dict().items()}
+        from dataclasses import replace
+
+        poisoned = store_episode(
+            project, 1, replace(sane, rewards=np.full(8, np.inf, np.float32), truncated=False)
+        )
+        learner.add_stored_episode(poisoned, 1, replace(sane, rewards=np.full(8, np.inf, np.float32)))
+        learner.catch_up()
+        assert learner.skipped_rounds == [poisoned] and learner.agent.is_finite()
+        after = learner.agent.individual.actor.state_dict()
+        assert all(torch.equal(before[k], after[k]) for k in before)
+        assert "its updates were skipped" in caplog.text
+        assert first < poisoned
+        reopened = Learner.open(project)  # the checkpoint written after the skipped round
+        assert reopened.agent.is_finite() and reopened.last_trained_episode == poisoned

@@ -183,7 +183,7 @@ def test_the_whole_loop_runs_on_the_quick_preset(robot, tmp_path):
     ):
         text = text.replace(f"\n{key} = ", f"\n{key} = {value}\n# was ", 1)
     config.write_text(text)
-    ran = run_cli("run", "-p", str(lab), "--designs", "3", "--no-record")
+    ran = run_cli("run", "-p", str(lab), "--designs", "3", "--no-record", timeout=600)  # ~15 s when quiet
     assert ran.returncode == 0, ran.stderr
     status = json.loads(run_cli("status", "-p", str(lab), "--json").stdout)
     assert len(status["designs"]) == 3 and all(d["episodes"] >= 3 for d in status["designs"])

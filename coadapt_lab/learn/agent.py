@@ -88,6 +88,9 @@ class CoadaptationAgent:
                 action, _ = sac.actor.sample(x, self.generator)
         return action[0].numpy().astype(np.float64)
 
+    def is_finite(self) -> bool:
+        return self.population.is_finite() and self.individual.is_finite()
+
     # persistence -------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         return {

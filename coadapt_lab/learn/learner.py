@@ -8,6 +8,8 @@ on in order: resuming gives the same networks as never stopping.
 
 from __future__ import annotations
 
+import copy
+import logging
 from collections.abc import Callable
 
 import numpy as np
@@ -17,6 +19,8 @@ from coadapt_lab.learn.agent import CoadaptationAgent
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.checkpoints import load_latest, save_checkpoint
 from coadapt_lab.project import Project
+
+log = logging.getLogger("coadapt_lab")
 
 Progress = Callable[[int, int], None]  # (done, total)
 
@@ -31,6 +35,7 @@ class Learner:
         )
         self.replay = ReplayData(n_obs, n_act, {})
         self.last_trained_episode = 0
+        self.skipped_rounds: list[int] = []  # episodes whose training was undone (non-finite values)
         self.episode_design: dict[int, int] = {}  # training episode id -> design id, in id order
         self.episode_rank: dict[int, int] = {}  # training episode id -> its place on its design (0, 1, ...)
         self._n_on_design: dict[int, int] = {}  # design id -> training episodes so far
@@ -109,7 +114,17 @@ class Learner:
         else:
             n_ind = self.schedule.individual_updates_per_episode
             n_pop = self.schedule.population_updates_per_episode if self._population_trains(design_id) else 0
+        before = copy.deepcopy(self.agent.state_dict())
         metrics = self.agent.train(self.replay, n_ind, n_pop, updates)
+        if not self.agent.is_finite():  # never let one bad episode poison the networks
+            self.agent.load_state_dict(before)
+            self.skipped_rounds.append(episode_id)
+            log.warning(
+                "training on episode-%04d made network values non-finite: its updates were skipped and "
+                "the networks kept as they were (check that episode's rewards and observations)",
+                episode_id,
+            )
+            metrics = {}
         self.agent.episodes_trained += 1
         self.last_trained_episode = episode_id
         if checkpoint:

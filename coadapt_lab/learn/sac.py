@@ -183,6 +183,16 @@ class SAC:
             self.log_alpha.copy_(other.log_alpha)
         self._new_optimizers()
 
+    def is_finite(self) -> bool:
+        """Whether every network value and the temperature are finite numbers."""
+        tensors = [
+            *self.actor.parameters(),
+            *self.qf.parameters(),
+            *self.qf_target.parameters(),
+            self.log_alpha,
+        ]
+        return all(bool(torch.isfinite(t).all()) for t in tensors)
+
     def state_dict(self) -> dict[str, Any]:
         return {
             "actor": self.actor.state_dict(),
