@@ -312,3 +312,15 @@ def test_training_on_an_imported_file_reports_its_updates_as_they_go(lab, tmp_pa
     assert report.trained_rounds == 1
     total = 3  # the individual updates of one round (the population does not train on design 1)
     assert heard and heard[-1] == (total, total) and all(done <= total for done, _ in heard)
+
+
+def test_fix_on_a_reused_proposal_is_not_silently_ignored(tmp_path):
+    root = tmp_path / "lab"
+    run_cli("init", str(root), "--preset", "quick")
+    assert run_cli("next-design", "-p", str(root)).returncode == 0  # design 1, no episodes yet
+    again = run_cli("next-design", "-p", str(root), "--fix", "front_upper=0.325")  # what it has
+    assert again.returncode == 0 and "is still the proposal" in again.stdout
+    assert_user_error(
+        run_cli("next-design", "-p", str(root), "--fix", "front_upper=0.2"),
+        "design-0001 is still the proposal", "front_upper", "--replace",
+    )  # fmt: skip

@@ -8,6 +8,7 @@ seed and the project's history, so the same project and commands give the same p
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -83,6 +84,15 @@ def propose_next(project: Project, options: ProposalOptions, progress: Progress 
     if current is not None:
         n_done = store.counts().get(current.id, (0, 0, None))[0]
         if n_done == 0 and not options.replace:
+            ignored = {
+                k: v for k, v in options.fixed.items() if not math.isclose(current.params.get(k, math.nan), v)
+            }
+            if ignored:
+                name, value = next(iter(ignored.items()))
+                raise ProposalRefused(
+                    f"{current.label} is still the proposal (no episodes yet) and has {name} = "
+                    f"{current.params.get(name)!r}, not --fix {name}={value:g}: add --replace to propose anew"
+                )
             return Proposal(current.id, True, current)
         budget = episode_budget(current.origin, schedule)
         if 0 < n_done < budget and not options.replace:
