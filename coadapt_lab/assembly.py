@@ -57,6 +57,7 @@ def part_bodies(model: RobotModel, parts: list[Part]) -> list[Body]:
 
 def actuator_bodies(model: RobotModel) -> list[Body]:
     """The actuators of the description as cylinders in their links' frames (mm)."""
+    mounts = _mount_points(model)
     bodies = []
     for spec in model.description.links:
         for k, part in enumerate(spec.parts):
@@ -72,21 +73,22 @@ def actuator_bodies(model: RobotModel) -> list[Body]:
             )
             placement[:3, 3] = origin
             mesh.apply_transform(placement)
-            limb = spec.limb or _limb_at(model, origin / 1000)
+            limb = spec.limb or next(
+                (name for name, at in mounts.items() if np.allclose(at, origin / 1000, atol=1e-9)), None
+            )
             bodies.append(
                 Body(f"{spec.name} actuator {k + 1} ({part.actuator.model})", spec.name, limb, mesh)
             )
     return bodies
 
 
-def _limb_at(model: RobotModel, point: np.ndarray) -> str | None:
-    """The limb whose mount point this is (a base actuator sits on the chassis at its limb's mount)."""
-    frames = model.forward_kinematics(model.stand_pose)
-    for limb in model.limbs:
-        first = next(j for j in model.joints if j.name.startswith(f"{limb.name}/"))
-        if np.allclose(frames[first.child][:3, 3], point, atol=1e-9):
-            return limb.name
-    return None
+def _mount_points(model: RobotModel) -> dict[str, np.ndarray]:
+    """Each limb's mount point in its mount link's frame (a base actuator sits there)."""
+    frames = model.forward_kinematics(np.zeros(model.n_joints))
+    return {
+        limb.name: frames[next(j for j in model.joints if j.name.startswith(f"{limb.name}/")).child][:3, 3]
+        for limb in model.limbs
+    }
 
 
 def _placed(body: Body, frames: dict[str, np.ndarray]) -> trimesh.Trimesh:
@@ -128,13 +130,8 @@ def assembly_problems(
 
 
 def _neighbours(model: RobotModel) -> list[tuple[str, str]]:
-    """Pairs of limbs mounted next to each other on the same side (by mount angle)."""
-    frames = model.forward_kinematics(np.zeros(model.n_joints))
-    angle = {}
-    for limb in model.limbs:
-        first = next(j for j in model.joints if j.name.startswith(f"{limb.name}/"))
-        x, y = frames[first.child][:2, 3]
-        angle[limb.name] = float(np.arctan2(y, x))
+    """Pairs of limbs mounted next to each other around the body (by mount angle)."""
+    angle = {name: float(np.arctan2(at[1], at[0])) for name, at in _mount_points(model).items()}
     order = sorted(angle, key=angle.get)  # type: ignore[arg-type]
     return [(a, b) for a, b in zip(order, order[1:] + order[:1]) if a != b]
 

@@ -12,6 +12,7 @@ import json
 import math
 import re
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -173,7 +174,12 @@ def make_config(robot: str, seed: int, preset: str) -> Config:
             )
         section = getattr(config, name)
         config = replace(
-            config, **{name: replace(section, **_typed(section, values, f"{defaults.path}: defaults.{name}"))}
+            config,
+            **{
+                name: replace(
+                    section, **_typed(section, values, f"defaults.{name}", lambda _: f"{defaults.path}: ")
+                )
+            },
         )
     if preset == "quick":
         for section, values in _QUICK_OVERRIDES.items():
@@ -181,18 +187,18 @@ def make_config(robot: str, seed: int, preset: str) -> Config:
     return config
 
 
-def _typed(section: Any, values: dict[str, Any], where: str) -> dict[str, Any]:
-    """`values` for the dataclass `section`, each checked against its field's type; a wrong key
-    or value is a ConfigError naming `where`."""
+def _typed(section: Any, values: dict[str, Any], label: str, where: Callable[[str], str]) -> dict[str, Any]:
+    """`values` for the dataclass `section` (named `label` in messages), each checked against its
+    field's type; a wrong key or value is a ConfigError starting with `where(key)` (file, line)."""
     known = {f.name: f.type for f in fields(section)}
     typed = {}
     for key, item in values.items():
         if key not in known:
-            raise ConfigError(f"{where}.{key}: unknown key: expected one of {', '.join(known)}")
+            raise ConfigError(f"{where(key)}unknown key {label}.{key}: expected one of {', '.join(known)}")
         try:
             typed[key] = _check_type(item, known[key])
         except TypeError as exc:
-            raise ConfigError(f"{where}.{key} = {item!r}: expected {exc}") from None
+            raise ConfigError(f"{where(key)}{label}.{key} = {item!r}: expected {exc}") from None
     return typed
 
 
@@ -301,17 +307,9 @@ def parse_config(text: str, path: Path) -> Config:
         cls = globals()[cls] if isinstance(cls, str) else cls
         if name == "task":  # the robot's kind of task
             cls = type(robot_description(_project_robot(raw, text, path)).task)
-        known = {f.name: f.type for f in fields(cls)}
-        kwargs = {}
-        for key, item in value.items():
-            line = _line_of(text, name, key)
-            if key not in known:
-                raise ConfigError(f"{path}:{line}: unknown key {name}.{key}")
-            try:
-                kwargs[key] = _check_type(item, known[key])
-            except TypeError as exc:
-                raise ConfigError(f"{path}:{line}: {name}.{key} = {item!r}: expected {exc}") from None
-        built[name] = cls(**kwargs)
+        built[name] = cls(
+            **_typed(cls, value, name, lambda key, section=name: f"{path}:{_line_of(text, section, key)}: ")
+        )
     config = Config(**built)
     _check_values(config, path, text)
     return config

@@ -20,6 +20,7 @@ from coadapt_lab.errors import LabError
 from coadapt_lab.files import atomic_write_bytes
 from coadapt_lab.learn.networks import Actor
 from coadapt_lab.robot import RobotModel
+from coadapt_lab.robot_description import BASE_OBSERVABLES
 
 FORMATS = ("onnx", "torchscript")
 
@@ -173,12 +174,7 @@ def _sidecar(model: RobotModel, n_obs: int, control_hz: float) -> dict[str, Any]
     }
 
 
-OBSERVATION_UNITS = {
-    "position": "rad", "velocity": "rad/s", "vx": "m/s", "vy": "m/s", "vz": "m/s", "roll": "rad",
-    "pitch": "rad", "yaw": "rad", "height": "m", "forward_speed": "m/s", "vertical_speed": "m/s",
-    "pitch_rate": "rad/s",
-}  # fmt: skip
-
-
 def observation_unit(name: str) -> str:
-    return OBSERVATION_UNITS[name.rpartition("/")[2]]
+    """The unit of an observation name: a joint's position or velocity, or a base value."""
+    kind = name.rpartition("/")[2]
+    return {"position": "rad", "velocity": "rad/s"}.get(kind) or BASE_OBSERVABLES[kind]

@@ -21,10 +21,12 @@ from coadapt_lab.resources import known_robots, read_toml, robot_description_pat
 
 SHAPES = ("box", "cylinder", "sphere", "tube", "capsule")
 SIZE_LENGTHS = {"box": 3, "cylinder": 2, "sphere": 1, "capsule": 1}
-# body-frame velocity, Euler angles and z; the world-frame speeds and pitch rate of a planar body
-BASE_OBSERVABLES = (
-    "vx", "vy", "vz", "roll", "pitch", "yaw", "height", "forward_speed", "vertical_speed", "pitch_rate",
-)  # fmt: skip
+# base value -> unit: body-frame velocity, Euler angles and z; the world-frame speeds and pitch
+# rate of a planar body (docs/conventions.md)
+BASE_OBSERVABLES = {
+    "vx": "m/s", "vy": "m/s", "vz": "m/s", "roll": "rad", "pitch": "rad", "yaw": "rad", "height": "m",
+    "forward_speed": "m/s", "vertical_speed": "m/s", "pitch_rate": "rad/s",
+}  # fmt: skip
 DESIGN_ATTRIBUTES = {"length": "links", "offset": "joints"}  # what a design parameter can set
 BASES = ("floating", "planar")  # planar: the root moves in the x-z plane only (x, z and pitch)
 UNITS = ("m", "rad", "×")  # × : a factor of a nominal length (the paper's planar tasks)

@@ -74,6 +74,7 @@ class PyBulletSimAdapter:
         self._body = -1
         self._plane = -1
         self._ready = False
+        self._start_yaw = 0.0  # rad, the heading at reset: yaw is observed from it
 
     # lifecycle ---------------------------------------------------------------------------
     def mount(self, design: Design) -> None:
@@ -155,7 +156,6 @@ class PyBulletSimAdapter:
         self._targets = start.copy()
         self._torques = np.zeros(model.n_joints)
         self._ready = True
-        self._start_yaw = 0.0
         self._start_yaw = p.getEulerFromQuaternion(self._root_state()[1])[2]  # yaw is observed from here
         return self._observe()
 
