@@ -20,7 +20,7 @@ from coadapt_lab.errors import AdapterError, InvalidDesign, InvalidEpisode, LabE
 from coadapt_lab.learn.learner import Learner
 from coadapt_lab.project import Project
 from coadapt_lab.rollout import run_episode
-from coadapt_lab.store import DesignRow, design_label
+from coadapt_lab.store import DesignRow, design_label, episode_label
 
 EpisodeHook = Callable[[int, int, Episode], None]  # (episode id, design id, episode), once stored
 
@@ -179,16 +179,21 @@ def import_files(
         except LabError as exc:
             report.rejected.append((str(path), str(exc)))
             continue
-        if project.store.has_episode_hash(parsed.episode.sha256()):
-            report.skipped.append((str(path), "already imported (same content)"))
+        stored = project.store.episode_with_hash(parsed.episode.sha256())
+        if stored is not None:
+            episode_id, quarantined = stored
+            why = "quarantined" if quarantined else "imported"
+            report.skipped.append((str(path), f"already {why} as {episode_label(episode_id)} (same content)"))
             continue
         episode_id = store_episode(project, design_id, parsed.episode, as_built)
         report.imported.append((str(path), episode_id))
         if on_stored:
             on_stored(episode_id, design_id, parsed.episode)
         if train:
-            learner = learner or Learner.open(project)
-            learner.add_stored_episode(episode_id, design_id, parsed.episode)
+            if learner is None:
+                learner = Learner.open(project)  # reads this episode from the store with the rest
+            else:
+                learner.add_stored_episode(episode_id, design_id, parsed.episode)
             report.trained_rounds += learner.catch_up(updates=training)
         if progress:
             progress(done, len(files))

@@ -325,5 +325,6 @@ def status_report(project: Project) -> dict[str, object]:
             "episodes": sum(d["episodes"] for d in designs),
             "transitions": sum(d["transitions"] for d in designs),
             "checkpoints": len(list(store.db.query("select id from checkpoints"))),
+            "quarantined_episodes": len(store.quarantined()),
         },
     }

@@ -114,6 +114,30 @@ def m002_walk_summary(db: sqlite_utils.Database) -> None:
         table.update(episode_id, _walk_row(poses))
 
 
+@migrations()
+def m003_quarantine(db: sqlite_utils.Database) -> None:
+    """Episodes a lab takes out of the project: quarantined ones keep every column (a later
+    migration that adds a column to episodes adds it here too) and can be restored; removed ones
+    leave a tombstone, so an episode id is never reused."""
+    columns = ", ".join(f"[{c.name}]" for c in db["episodes"].columns)
+    db.execute(f"create table quarantined_episodes as select {columns} from episodes where 0")
+    db["quarantined_episodes"].add_column("quarantined_at", str)
+    db["quarantined_episodes"].add_column("quarantine_reason", str)
+    db["quarantined_episodes"].create_index(["sha256"], unique=True)
+    db["removed_episodes"].create(
+        {
+            "id": int,
+            "design_id": int,
+            "sha256": str,
+            "purpose": str,
+            "n_steps": int,
+            "removed_at": str,
+            "reason": str,
+        },
+        pk="id",
+    )
+
+
 SCHEMA_VERSION = len(migrations._migrations)
 
 
@@ -283,14 +307,26 @@ class Store:
         self.db.table("designs").update(design_id, {"as_built": json.dumps(params)})
 
     # episodes ------------------------------------------------------------------------------
-    def has_episode_hash(self, sha256: str) -> bool:
-        return bool(list(self.db.query("select 1 from episodes where sha256 = ?", [sha256])))
+    def episode_with_hash(self, sha256: str) -> tuple[int, bool] | None:
+        """(episode id, quarantined) of the stored episode with this content, else None."""
+        for table, quarantined in (("episodes", False), ("quarantined_episodes", True)):
+            rows = self.db.execute(f"select id from {table} where sha256 = ?", [sha256]).fetchall()
+            if rows:
+                return int(rows[0][0]), quarantined
+        return None
+
+    def _next_episode_id(self) -> int:
+        """Ids are never reused: not those of quarantined episodes, nor of removed ones."""
+        tables = ("episodes", "quarantined_episodes", "removed_episodes")
+        sql = " union all ".join(f"select max(id) from {t}" for t in tables)
+        return 1 + max((r[0] or 0) for r in self.db.execute(sql).fetchall())
 
     def add_episode(self, design_id: int, episode: Episode, task: Task = WalkForward()) -> int:
         """Store an episode with its walk figures (falls judged by `task`); returns its id."""
         arrays = episode.arrays()
         layout = {k: {"dtype": str(a.dtype), "shape": list(a.shape)} for k, a in arrays.items()}
         row: dict[str, Any] = {
+            "id": self._next_episode_id(),
             "design_id": design_id,
             "source": episode.source,
             "purpose": episode.purpose,
@@ -310,6 +346,69 @@ class Store:
         table.insert(row)
         assert table.last_pk is not None
         return int(table.last_pk)
+
+    # quarantine ------------------------------------------------------------------------------
+    def quarantine_episode(self, episode_id: int, reason: str) -> None:
+        """Move an episode out of the project's data (training, evaluations, reports), whole."""
+        self.episode_with_design(episode_id)
+        columns = ", ".join(f"[{c.name}]" for c in self.db["episodes"].columns)
+        with self.db.atomic():
+            self.db.execute(
+                f"insert into quarantined_episodes ({columns}, quarantined_at, quarantine_reason) "
+                f"select {columns}, ?, ? from episodes where id = ?",
+                [now(), reason, episode_id],
+            )
+            self.db.execute("delete from episodes where id = ?", [episode_id])
+
+    def restore_episode(self, episode_id: int) -> None:
+        """Put a quarantined episode back, with its id."""
+        self.quarantined(episode_id)
+        columns = ", ".join(f"[{c.name}]" for c in self.db["episodes"].columns)
+        with self.db.atomic():
+            self.db.execute(
+                f"insert into episodes ({columns}) select {columns} from quarantined_episodes where id = ?",
+                [episode_id],
+            )
+            self.db.execute("delete from quarantined_episodes where id = ?", [episode_id])
+
+    def remove_episode(self, episode_id: int, reason: str) -> None:
+        """Delete an episode (stored or quarantined) for good, leaving a tombstone."""
+        table = "quarantined_episodes" if self.is_quarantined(episode_id) else "episodes"
+        row = self.db.execute(
+            f"select design_id, sha256, purpose, n_steps from {table} where id = ?", [episode_id]
+        ).fetchone()
+        if row is None:
+            raise NotFound(f"{episode_label(episode_id)} does not exist")
+        with self.db.atomic():
+            self.db["removed_episodes"].insert(
+                {
+                    "id": episode_id,
+                    "design_id": row[0],
+                    "sha256": row[1],
+                    "purpose": row[2],
+                    "n_steps": row[3],
+                    "removed_at": now(),
+                    "reason": reason,
+                }  # fmt: skip
+            )
+            self.db.execute(f"delete from {table} where id = ?", [episode_id])
+
+    def is_quarantined(self, episode_id: int) -> bool:
+        return bool(
+            self.db.execute("select 1 from quarantined_episodes where id = ?", [episode_id]).fetchall()
+        )
+
+    def quarantined(self, episode_id: int | None = None) -> list[dict[str, Any]]:
+        """The quarantined episodes (or the one named; NotFound if it is not quarantined), without arrays."""
+        where, args = ("where id = ?", [episode_id]) if episode_id is not None else ("", [])
+        sql = (
+            "select id, design_id, purpose, n_steps, [return], source, created_at, quarantined_at, "
+            f"quarantine_reason from quarantined_episodes {where} order by id"
+        )
+        rows = list(self.db.query(sql, args))
+        if episode_id is not None and not rows:
+            raise NotFound(f"{episode_label(episode_id)} is not quarantined")
+        return rows
 
     def episode_summaries(self, design_id: int | None = None) -> list[EpisodeSummary]:
         where, args = ("where design_id = ?", [design_id]) if design_id is not None else ("", [])

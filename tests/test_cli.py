@@ -27,7 +27,13 @@ def test_init_then_status_json_is_the_documented_object(tmp_path):
     (design,) = status["designs"]
     assert design["label"] == "design-0001" and design["origin"] == "manual"
     assert design["params"]["front_upper"] == 0.4 and design["episodes"] == 0
-    assert status["totals"] == {"designs": 1, "episodes": 0, "transitions": 0, "checkpoints": 0}
+    assert status["totals"] == {
+        "designs": 1,
+        "episodes": 0,
+        "transitions": 0,
+        "checkpoints": 0,
+        "quarantined_episodes": 0,
+    }
 
 
 def test_status_finds_the_project_from_a_subdirectory(tmp_path):

@@ -33,7 +33,11 @@ def test_migrations_create_the_schema_and_record_the_version(tmp_path):
 def test_reopening_does_not_reapply_migrations(tmp_path):
     Store(tmp_path / "db.sqlite").close()
     store = Store(tmp_path / "db.sqlite")
-    assert [m.name for m in migrations.applied(store.db)] == ["m001_initial_schema", "m002_walk_summary"]
+    assert [m.name for m in migrations.applied(store.db)] == [
+        "m001_initial_schema",
+        "m002_walk_summary",
+        "m003_quarantine",
+    ]
 
 
 def test_migrating_an_empty_database_that_predates_the_tool(tmp_path):
@@ -60,7 +64,7 @@ def test_duplicate_episode_hash_is_refused(tmp_path):
     store = Store(tmp_path / "db.sqlite")
     design = store.add_design({"a": 1.0}, "initial")
     store.add_episode(design, make_episode())
-    assert store.has_episode_hash(make_episode().sha256())
+    assert store.episode_with_hash(make_episode().sha256()) == (1, False)
     with pytest.raises(sqlite3.IntegrityError):
         store.add_episode(design, make_episode())
 
