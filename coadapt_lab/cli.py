@@ -7,6 +7,7 @@ Data goes to stdout, progress and messages to stderr. NO_COLOR is honoured.
 from __future__ import annotations
 
 import json
+import sqlite3
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -18,7 +19,7 @@ from rich.console import Console
 from rich.table import Table
 
 from coadapt_lab import __version__
-from coadapt_lab.errors import InvalidDesign, LabError
+from coadapt_lab.errors import InvalidDesign, LabError, write_failure
 from coadapt_lab.robot_description import RobotDescription
 
 app = typer.Typer(
@@ -76,8 +77,18 @@ def writing(project_path: Path | None, wait: bool) -> Iterator[Any]:
     """Open the project and hold its writer lock for the command."""
     from coadapt_lab.project import open_project
 
-    with open_project(project_path) as project, project.lock(wait=wait):
-        yield project
+    with open_project(project_path) as project:
+        try:
+            with project.lock(wait=wait):
+                yield project
+        except (OSError, sqlite3.DatabaseError) as exc:
+            message = write_failure(exc, project.root)
+            if message is None:
+                raise
+            raise LabError(
+                f"{message}: the command stopped and what it did not report was rolled back; "
+                "fix it (free space) and run the same command again"
+            ) from None
 
 
 def parse_params(pairs: list[str] | None) -> dict[str, str]:
@@ -608,7 +619,9 @@ def _import_files(
         )
     for _, message in report.rejected:
         err.print(f"error: {message}", markup=False, soft_wrap=True)
-    if report.rejected:
+    if report.stopped:
+        err.print(f"error: {report.stopped}", markup=False, soft_wrap=True)
+    if report.rejected or report.stopped:
         raise typer.Exit(1)
 
 
@@ -649,7 +662,7 @@ def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: 
         finally:
             adapter.close()
     if as_json:
-        print_json({"episodes": report.episodes, "interrupted": report.interrupted})
+        print_json({"episodes": report.episodes, "interrupted": report.interrupted is not None})
     else:
         trained = [e for e in report.episodes if e["purpose"] == "train"]
         out.print(
@@ -657,9 +670,7 @@ def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: 
             + (f", best training return {max(e['return'] for e in trained):.2f}" if trained else "")
         )
     if report.interrupted:
-        err.print(
-            "interrupted: the episode in flight is stored (truncated); run the same command to continue"
-        )
+        err.print(f"interrupted: {report.interrupted}; run the same command to continue", markup=False)
         raise typer.Exit(130)
 
 
@@ -936,7 +947,7 @@ def run(
             {
                 "designs_done": report.designs_done,
                 "episodes_run": report.episodes_run,
-                "interrupted": report.interrupted,
+                "interrupted": report.interrupted is not None,
             }
         )
     else:
@@ -945,7 +956,11 @@ def run(
         if best:
             out.print(f"best so far: {best['label']} ({headline(best['best_evaluation'])})")
     if report.interrupted:
-        err.print("interrupted: every stored episode is kept; run the same command to continue")
+        err.print(
+            f"interrupted: {report.interrupted}; every episode stored before it is kept; run the same "
+            "command to continue",
+            markup=False,
+        )
         raise typer.Exit(130)
 
 
@@ -1013,6 +1028,17 @@ def main() -> None:
     except KeyboardInterrupt:
         err.print("interrupted", markup=False)
         sys.exit(130)
+    except (OSError, sqlite3.DatabaseError) as exc:
+        message = write_failure(exc)
+        if message is None:
+            raise
+        err.print(
+            f"error: {message}: the command stopped and what it did not report was rolled back; "
+            "fix it (free space) and run the same command again",
+            markup=False,
+            soft_wrap=True,
+        )
+        sys.exit(1)
 
 
 if __name__ == "__main__":

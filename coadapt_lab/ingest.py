@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import sqlite3
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -16,7 +17,7 @@ import numpy as np
 
 from coadapt_lab.episode_file import EpisodeLayout, read_episode_file
 from coadapt_lab.episodes import Episode
-from coadapt_lab.errors import AdapterError, InvalidDesign, InvalidEpisode, LabError
+from coadapt_lab.errors import AdapterError, InvalidDesign, InvalidEpisode, LabError, write_failure
 from coadapt_lab.learn.learner import Learner
 from coadapt_lab.project import Project
 from coadapt_lab.rollout import run_episode
@@ -133,6 +134,7 @@ class ImportReport:
     skipped: list[tuple[str, str]] = field(default_factory=list)  # (file, why)
     rejected: list[tuple[str, str]] = field(default_factory=list)  # (file, error)
     trained_rounds: int = 0
+    stopped: str | None = None  # the write the machine refused (a full disk), after which it stopped
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -140,6 +142,7 @@ class ImportReport:
             "skipped": [{"file": f, "reason": r} for f, r in self.skipped],
             "rejected": [{"file": f, "error": m} for f, m in self.rejected],
             "trained_rounds": self.trained_rounds,
+            "stopped": self.stopped,
         }
 
 
@@ -185,19 +188,37 @@ def import_files(
             why = "quarantined" if quarantined else "imported"
             report.skipped.append((str(path), f"already {why} as {episode_label(episode_id)} (same content)"))
             continue
-        episode_id = store_episode(project, design_id, parsed.episode, as_built)
+        try:
+            episode_id = store_episode(project, design_id, parsed.episode, as_built)
+        except (OSError, sqlite3.DatabaseError) as exc:  # rolled back: the file is not stored
+            report.stopped = _stopped(exc, project, f"{path} was not stored")
+            break
         report.imported.append((str(path), episode_id))
         if on_stored:
             on_stored(episode_id, design_id, parsed.episode)
         if train:
-            if learner is None:
-                learner = Learner.open(project)  # reads this episode from the store with the rest
-            else:
-                learner.add_stored_episode(episode_id, design_id, parsed.episode)
-            report.trained_rounds += learner.catch_up(updates=training)
+            try:
+                if learner is None:
+                    learner = Learner.open(project)  # reads this episode from the store with the rest
+                else:
+                    learner.add_stored_episode(episode_id, design_id, parsed.episode)
+                report.trained_rounds += learner.catch_up(updates=training)
+            except (OSError, sqlite3.DatabaseError) as exc:  # the last checkpoint stands
+                report.stopped = _stopped(
+                    exc, project, f"{path} is stored; its training is redone at the next run"
+                )
+                break
         if progress:
             progress(done, len(files))
     return report
+
+
+def _stopped(exc: BaseException, project: Project, kept: str) -> str:
+    """Why an import stopped at a write the machine refused, and what of the file was kept."""
+    message = write_failure(exc, project.root)
+    if message is None:
+        raise exc
+    return f"{message}: {kept}; the files after it were not read"
 
 
 def _resolve_design(
@@ -261,7 +282,7 @@ def _design_matching(project: Project, vector: dict[str, float], where: str) -> 
 @dataclass
 class TrialReport:
     episodes: list[dict[str, Any]] = field(default_factory=list)  # id, purpose, steps, return, policy
-    interrupted: bool = False
+    interrupted: str | None = None  # after Ctrl-C: exactly what was kept of the trial in flight
 
 
 def run_trials(
@@ -275,7 +296,8 @@ def run_trials(
 ) -> TrialReport:
     """N training episodes on the current design with the current policy (the population policy
     for a design's first episodes), training after each, and a deterministic evaluation every
-    `schedule.eval_every` episodes. Ctrl-C keeps the episode in flight (truncated) and stops."""
+    `schedule.eval_every` episodes. Ctrl-C keeps a training episode in flight (truncated), drops
+    an evaluation in flight, and stops; `interrupted` says which."""
     store, schedule = project.store, project.config.schedule
     row = store.current_design()
     if row is None:
@@ -310,18 +332,25 @@ def run_trials(
         if entry:
             report.episodes.append(entry)
             learner.add_stored_episode(entry["id"], row.id, episode)
+            if progress:  # reported once stored, before the round: a stop in training keeps it
+                progress(entry)
         if interrupted:
-            report.interrupted = True
+            report.interrupted = (
+                f"the training episode in flight is stored as {episode_label(entry['id'])} (truncated at "
+                f"{entry['steps']} steps)"
+                if entry
+                else "the training episode in flight had taken no step: nothing was stored"
+            )
             break
-        metrics: dict[str, float] = {}
         if train and entry:
             try:
-                metrics = learner.train_round(entry["id"])
+                learner.train_round(entry["id"])
             except KeyboardInterrupt:  # the last checkpoint stands; the round is redone next time
-                report.interrupted = True
+                report.interrupted = (
+                    f"{episode_label(entry['id'])} is stored; its training round was cut short and is "
+                    "redone on the next run"
+                )
                 break
-        if progress and entry:
-            progress({**entry, **metrics})
         n_trained_here = store.counts()[row.id][0]
         if schedule.eval_every and n_trained_here % schedule.eval_every == 0:
             evaluation, interrupted = run_episode(
@@ -332,15 +361,16 @@ def run_trials(
                 purpose="eval",
                 source=adapter_name,
             )
-            if not interrupted:
-                entry = _store_trial(project, row.id, evaluation, "individual-deterministic", on_stored)
-                if entry:
-                    report.episodes.append(entry)
-                    if progress:
-                        progress(entry)
-            else:
-                report.interrupted = True
+            if interrupted:  # an evaluation cut short would rank the design unfairly
+                report.interrupted = (
+                    "the evaluation in flight was dropped (an evaluation cut short is not stored)"
+                )
                 break
+            entry = _store_trial(project, row.id, evaluation, "individual-deterministic", on_stored)
+            if entry:
+                report.episodes.append(entry)
+                if progress:
+                    progress(entry)
     return report
 
 

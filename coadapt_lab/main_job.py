@@ -30,7 +30,7 @@ Say = Callable[[str], None]
 class JobReport:
     designs_done: list[int] = field(default_factory=list)
     episodes_run: int = 0
-    interrupted: bool = False
+    interrupted: str | None = None  # after Ctrl-C: what was kept of the trial in flight
 
 
 def finished_designs(project: Project) -> list[int]:
@@ -91,7 +91,7 @@ def run_coadaptation(
             )
             report.episodes_run += sum(1 for e in trials.episodes if e["purpose"] == "train")
             if trials.interrupted:
-                report.interrupted = True
+                report.interrupted = trials.interrupted
                 break
     finally:
         adapter.close()

@@ -8,6 +8,7 @@ import logging
 import os
 import platform
 import shutil
+import sqlite3
 import subprocess
 import tempfile
 from collections.abc import Iterator
@@ -20,7 +21,14 @@ from typing import Any
 from coadapt_lab import __version__
 from coadapt_lab.config import Config, make_config, read_config, to_toml
 from coadapt_lab.designs import DesignSpace
-from coadapt_lab.errors import ProjectExists, ProjectLocked, ProjectNotFound, ProjectReadOnly
+from coadapt_lab.errors import (
+    LabError,
+    ProjectExists,
+    ProjectLocked,
+    ProjectNotFound,
+    ProjectReadOnly,
+    write_failure,
+)
 from coadapt_lab.files import atomic_write_bytes
 from coadapt_lab.propose.schedule import episode_budget
 from coadapt_lab.robot_description import RobotDescription, robot_description
@@ -67,7 +75,13 @@ class Project:
         self.design_space = DesignSpace.for_robot(self.config.project.robot)
         # a project on a read-only disk or share opens for reading; writers are refused in lock()
         self.read_only = not (os.access(root, os.W_OK) and os.access(root / DB_NAME, os.W_OK))
-        self.store = Store(root / DB_NAME, read_only=self.read_only)
+        try:
+            self.store = Store(root / DB_NAME, read_only=self.read_only)
+        except (OSError, sqlite3.DatabaseError) as exc:  # opening in WAL mode writes (-wal, -shm)
+            message = write_failure(exc, root)
+            if message is None:
+                raise
+            raise LabError(f"cannot open the project: {message}") from None
 
     @property
     def description(self) -> RobotDescription:

@@ -303,3 +303,18 @@ def test_ctrl_c_stores_the_episode_in_flight_and_exits_130(lab):
     with open_project(lab.root) as project:
         last = project.store.episode_summaries()[-1]
         assert last.truncated and 0 < last.n_steps < 400
+    assert f"stored as episode-{last.id:04d} (truncated at {last.n_steps} steps)" in stderr
+
+
+def test_ctrl_c_during_an_evaluation_says_it_was_dropped(lab):
+    lab = configure(lab, sim__episode_steps=3000, schedule__eval_every=1)
+    lab.close()
+    process = ingest_process(lab.root)
+    reported_episodes(process, 1)  # the evaluation after it starts now (3000 steps, seconds)
+    time.sleep(0.3)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    assert "interrupted: the evaluation in flight was dropped" in stderr and "Traceback" not in stderr
+    with open_project(lab.root) as project:
+        assert [e.purpose for e in project.store.episode_summaries()] == ["train"]
