@@ -392,6 +392,47 @@ def _check_values(config: Config, path: Path, text: str) -> None:
                 "population_buffer_capacity", "checkpoints_keep"):  # fmt: skip
         if getattr(config.schedule, key) < 1:
             fail("schedule", key, "a positive integer")
+    _check_physical_values(config, fail)
+
+
+# (section, key, low, high): settings whose legal range is narrower than "finite"
+RANGES = (
+    ("sac", "lr", 0.0, 1.0),
+    ("sac", "tau", 0.0, 1.0),
+    ("sim", "physics_hz", 1.0, 100_000.0),
+    ("sim", "solver_iterations", 1, 1000),
+    ("sim", "start_joint_noise", 0.0, math.pi),
+    ("sim", "start_drop_height", 0.0, 1.0),
+    ("sim", "start_yaw_noise", 0.0, math.pi),
+    ("ingest", "as_built_tolerance_m", 0.0, 1.0),
+    ("ingest", "as_built_tolerance_rad", 0.0, math.pi),
+    ("proposal", "pso_c1", 0.0, 10.0),
+    ("proposal", "pso_c2", 0.0, 10.0),
+    ("proposal", "pso_w", 0.0, 2.0),
+    ("proposal", "length_resolution", 0.0, 1.0),
+    ("proposal", "min_clearance", 0.0, 1.0),
+    ("task", "fall_height", 0.0, 100.0),
+    ("task", "flip_up_z", -1.0, 1.0),
+    ("task", "step_scale", 1e-6, 100.0),
+    ("task", "scale", 1e-6, 100.0),
+    ("task", "turn_penalty", 0.0, 1e4),
+    ("task", "alive_bonus", 0.0, 1e4),
+    ("task", "pitch_penalty", 0.0, 1e4),
+)
+LARGEST_SETTING = 1e9  # no float setting is larger in magnitude (a 1e308 is a typo, not a choice)
+
+
+def _check_physical_values(config: Config, fail: Any) -> None:
+    for section, key, low, high in RANGES:
+        value = getattr(getattr(config, section), key, None)
+        if value is not None and not low <= value <= high:
+            fail(section, key, f"a value in [{low:g}, {high:g}]")
+    for section in (f.name for f in fields(Config) if f.name not in ("provenance", "allowed_values")):
+        table = getattr(config, section)
+        for f in fields(table):
+            value = getattr(table, f.name)
+            if isinstance(value, float) and abs(value) > LARGEST_SETTING:
+                fail(section, f.name, f"a number of magnitude at most {LARGEST_SETTING:g}")
 
 
 def read_config(path: Path) -> Config:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import struct
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -184,6 +185,19 @@ def _floats(array: np.ndarray, name: str, fail: Any) -> np.ndarray:
     return stored
 
 
+# what zipfile and numpy raise on damaged data (RuntimeError and NotImplementedError: flags and
+# methods zipfile does not support; struct.error: a header cut short)
+ZIP_ERRORS = (
+    OSError,
+    ValueError,
+    EOFError,
+    zipfile.BadZipFile,
+    zlib.error,
+    struct.error,
+    NotImplementedError,
+)
+
+
 def _read_members(path: Path, layout: EpisodeLayout, fail: Any) -> dict[str, np.ndarray]:
     """The archive's arrays, read with bounds: the zip directory is checked before any member is
     read (names, encryption, compression, declared sizes), and each member is read no further
@@ -195,8 +209,8 @@ def _read_members(path: Path, layout: EpisodeLayout, fail: Any) -> dict[str, np.
                 f"the file is {path.stat().st_size} bytes: expected at most {16 * cap} (ingest.max_episode_steps)"
             )
         archive = zipfile.ZipFile(path)
-    except (OSError, zipfile.BadZipFile, ValueError) as exc:
-        raise fail(f"not a readable .npz episode file ({exc})") from None
+    except ZIP_ERRORS as exc:
+        raise fail(f"not a readable .npz episode file ({str(exc)[:80]})") from None
     fields: dict[str, np.ndarray] = {}
     with archive:
         for info in archive.infolist():
@@ -223,15 +237,7 @@ def _read_members(path: Path, layout: EpisodeLayout, fail: Any) -> dict[str, np.
                     raise fail(f"member {info.filename} holds more than its declared size")
                 _check_npy_header(raw, info.filename, fail)
                 fields[name] = np.load(io.BytesIO(raw), allow_pickle=False)
-            except (
-                OSError,
-                ValueError,
-                EOFError,
-                zipfile.BadZipFile,
-                zlib.error,
-                RuntimeError,
-                MemoryError,
-            ) as exc:
+            except (*ZIP_ERRORS, RuntimeError, MemoryError) as exc:
                 raise fail(f"member {info.filename}: not readable .npy data ({str(exc)[:80]})") from None
             if not isinstance(fields[name], np.ndarray):
                 raise fail(f"member {info.filename}: expected one array, not an archive")

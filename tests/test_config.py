@@ -108,3 +108,57 @@ def test_an_empty_or_non_utf8_config_is_refused(tmp_path):
     path.write_bytes(b"[sac]\nlr = 0.1 \xff\n")
     with pytest.raises(ConfigError, match="not UTF-8"):
         read_config(path)
+
+
+HOSTILE_VALUES = (
+    "nan",
+    "inf",
+    "-inf",
+    "-1",
+    "0",
+    "1e308",
+    "-1e308",
+    '"x"',
+    "[]",
+    "{}",
+    "true",
+    "9223372036854775807",
+)
+
+
+def test_every_key_takes_hostile_values_as_a_valid_setting_or_one_line_naming_it():
+    """A property over the whole file: each key of a written config, set to each hostile value,
+    either reads back as a finite value of the key's own type, or is refused in one line that
+    names the key. (Ranges that are legal, like 0 for a noise, are accepted.)"""
+    import math
+    import re
+
+    from coadapt_lab.config import ConfigError as Refused
+
+    text = to_toml(make_config("daisy", 0, "paper"))
+    keys = re.findall(r"^(\w+) = ", text, flags=re.MULTILINE)
+    assert len(keys) > 50
+    section_of = {}
+    section = ""
+    for line in text.splitlines():
+        if line.startswith("["):
+            section = line.strip("[]")
+        elif " = " in line:
+            section_of.setdefault(line.split(" = ")[0], section)
+    default = parse_config(text, PATH)
+    for key in keys:
+        for value in HOSTILE_VALUES:
+            changed = re.sub(rf"^{key} = .+$", f"{key} = {value}", text, count=1, flags=re.MULTILINE)
+            try:
+                config = parse_config(changed, PATH)
+            except Refused as exc:
+                message = str(exc)
+                assert "\n" not in message and (key in message or "line" in message), (key, value, message)
+                continue
+            section = section_of[key]
+            if section in ("provenance", "allowed_values") or not hasattr(config, section):
+                continue
+            got, expected = getattr(getattr(config, section), key), getattr(getattr(default, section), key)
+            assert type(got) is type(expected), (key, value, got)
+            if isinstance(got, float):
+                assert math.isfinite(got) and abs(got) <= 1e9, (key, value, got)
