@@ -302,6 +302,8 @@ def design_abandon(
     wait: WaitOption = False,
 ) -> None:
     """Mark a design abandoned (or infeasible)."""
+    from coadapt_lab.recording import refresh_proposals
+
     with writing(project, wait) as opened:
         status_name = "infeasible" if infeasible else "abandoned"
         with opened.store.db.atomic():
@@ -309,6 +311,7 @@ def design_abandon(
             opened.store.log_event(
                 "design abandon", f"design-{design_id:04d} {status_name}", {"reason": reason}
             )
+        refresh_proposals(opened)
     out.print(f"design-{design_id:04d} marked {status_name}")
 
 
@@ -323,6 +326,7 @@ def design_as_built(
     """Record the measured dimensions of a built prototype; the learner and the simulation use
     them for this design from now on."""
     from coadapt_lab.ingest import check_as_built
+    from coadapt_lab.recording import refresh_proposals
 
     with writing(project, wait) as opened:
         row = opened.store.design(design_id)
@@ -332,6 +336,7 @@ def design_as_built(
         with opened.store.db.atomic():
             opened.store.set_as_built(design_id, measured)
             opened.store.log_event("design as-built", f"{row.label} measured", {"as_built": measured})
+        refresh_proposals(opened)
     out.print(f"{row.label}: as-built dimensions recorded")
 
 
@@ -600,13 +605,15 @@ def _import_files(
     opened: Any, files: list[Path], train: bool, no_record: bool, as_json: bool, rate: str, force: bool
 ) -> None:
     from coadapt_lab.ingest import import_files
-    from coadapt_lab.recording import episode_recorder
+    from coadapt_lab.recording import episode_recorder, refresh_proposals
 
     with progress_bars(("importing", "training"), as_json) as (update, training):
         report = import_files(
             opened, files, train, on_stored=episode_recorder(opened, not no_record), progress=update,
             rate=rate, force=force, training=training,
         )  # fmt: skip
+    if report.imported:
+        refresh_proposals(opened, not no_record)
     if as_json:
         print_json(report.as_dict())
     else:
@@ -636,7 +643,7 @@ def episode_line(entry: dict[str, Any]) -> str:
 def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: bool, as_json: bool) -> None:
     from coadapt_lab.adapters.registry import open_adapter
     from coadapt_lab.ingest import run_trials
-    from coadapt_lab.recording import episode_recorder
+    from coadapt_lab.recording import episode_recorder, refresh_proposals
 
     adapter = open_adapter(adapter_name, opened.config.project.robot, opened.config.sim)
     with progress_bar(f"trials on {adapter_name}", as_json) as update:
@@ -661,6 +668,7 @@ def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: 
             )
         finally:
             adapter.close()
+    refresh_proposals(opened, not no_record)
     if as_json:
         print_json({"episodes": report.episodes, "interrupted": report.interrupted is not None})
     else:

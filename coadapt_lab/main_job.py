@@ -21,7 +21,7 @@ from coadapt_lab.ingest import run_trials
 from coadapt_lab.project import Project
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
 from coadapt_lab.propose.schedule import SCHEDULED_ORIGINS, episode_budget
-from coadapt_lab.recording import episode_recorder, record_proposals, recording_on
+from coadapt_lab.recording import episode_recorder, record_proposals, recording_on, refresh_proposals
 
 Say = Callable[[str], None]
 
@@ -90,6 +90,7 @@ def run_coadaptation(
                 progress=on_episode,
             )
             report.episodes_run += sum(1 for e in trials.episodes if e["purpose"] == "train")
+            refresh_proposals(project, record)
             if trials.interrupted:
                 report.interrupted = trials.interrupted
                 break

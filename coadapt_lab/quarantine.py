@@ -16,7 +16,7 @@ from typing import Any
 
 from coadapt_lab.learn.checkpoints import KIND
 from coadapt_lab.project import Project
-from coadapt_lab.recording import PROPOSALS_NAME, episode_path, record_proposals, recording_on
+from coadapt_lab.recording import episode_path, refresh_proposals
 from coadapt_lab.store import episode_label
 
 QUARANTINE_DIR = "quarantine"  # under recordings/: the quarantined episodes' recordings
@@ -146,8 +146,7 @@ def _after(project: Project, dropped: list[str], change: Change) -> None:
     change.episodes_to_train = store.db.execute(
         "select count(*) from episodes where purpose = 'train' and id > ?", [trained_up_to]
     ).fetchone()[0]
-    if recording_on(project, True) and (project.recordings_dir / PROPOSALS_NAME).is_file():
-        record_proposals(project)
+    refresh_proposals(project)
 
 
 def _quarantined_recording(project: Project, episode_id: int) -> Path:

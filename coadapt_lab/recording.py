@@ -1,13 +1,11 @@
-"""Rerun recordings of every trial and every proposal. Every `rr.*` call of the tool is here
-(rerun-sdk 0.41: `set_time`, `Scalars`, `send_columns`, `rerun.chunk.RrdReader`).
+"""Rerun recordings of every trial and of the proposals (docs/recordings.md). Every `rr.*` call
+of the tool is here, the layout and names in recording_layout.py (rerun-sdk 0.41).
 
-- recordings/design-NNNN/episode-MMMM.rrd: the design's link meshes, per-step link transforms
+- recordings/design-NNNN/episode-MMMM.rrd: the design's link meshes and per-step transforms
   (forward kinematics of the measured joint positions and base pose, the same code for the
-  simulation and the robot), the base trajectory, per-step scalars (reward, return, each joint's
-  target and measured position) and the design as a text document, on the timelines `step` and
-  `time` (seconds).
-- recordings/proposals.rrd: rebuilt from the store after every proposal: each proposal's
-  optimiser history, its design and alternatives, and the tested designs' best returns.
+  simulation and the robot), the ground track, reward and return, each joint's target and
+  measured position, the design, the episode's facts and events, and recording properties.
+- recordings/proposals.rrd: rebuilt from the store whenever a design's figures change.
 
 Files are written under a temporary name and renamed, so a viewer never opens half a file; a
 failure to record is a warning, never a lost episode.
@@ -24,8 +22,10 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from coadapt_lab import __version__
 from coadapt_lab.episodes import Episode
 from coadapt_lab.errors import LabError
+from coadapt_lab.recording_layout import TARGET_COLOUR, RobotNames, episode_blueprint, proposals_blueprint
 from coadapt_lab.robot import RobotModel
 from coadapt_lab.robot_meshes import link_meshes
 from coadapt_lab.store import design_label, episode_label
@@ -34,28 +34,26 @@ log = logging.getLogger("coadapt_lab")
 PROPOSALS_NAME = "proposals.rrd"
 
 
-def application_id(project_root: Path) -> str:
-    """One application id per project, so the viewer groups its recordings."""
-    return "coadapt-lab-" + re.sub(r"[^A-Za-z0-9_-]", "-", project_root.name)
+def application_id(project_root: Path, kind: str = "episodes") -> str:
+    """One application id per project and kind (episodes, proposals): the viewer groups a
+    project's recordings, and keeps one layout per id, so each kind opens in its own."""
+    return f"coadapt-lab-{re.sub(r'[^A-Za-z0-9_-]', '-', project_root.name)}-{kind}"
 
 
 def episode_path(recordings_dir: Path, design_id: int, episode_id: int) -> Path:
     return recordings_dir / design_label(design_id) / f"{episode_label(episode_id)}.rrd"
 
 
-def entity(link_name: str) -> str:
-    return "world/robot/" + link_name.replace("/", "-")
-
-
 class _Writer:
-    """A recording stream saved to a temporary file, renamed into place on success."""
+    """A recording stream saved, with its blueprint, to a temporary file renamed into place on
+    success."""
 
-    def __init__(self, path: Path, app_id: str, recording_id: str):
+    def __init__(self, path: Path, app_id: str, recording_id: str, blueprint: Any):
         self.path = path
         path.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        self.stream = rr.RecordingStream(app_id, recording_id=recording_id, send_properties=False)
-        self.stream.save(str(self.tmp))
+        self.stream = rr.RecordingStream(app_id, recording_id=recording_id, send_properties=True)
+        self.stream.save(str(self.tmp), default_blueprint=blueprint)
 
     def __enter__(self) -> rr.RecordingStream:
         return self.stream
@@ -75,11 +73,12 @@ def record_episode(project: Any, episode_id: int, design_id: int, episode: Episo
     try:
         row = project.store.design(design_id)
         design = project.design_space.from_mapping(row.effective_params)
-        model = RobotModel(design, project.config.project.robot)
-        with _Writer(
-            path, application_id(project.root), f"{design_label(design_id)}/{episode_label(episode_id)}"
-        ) as rec:
-            _log_episode(rec, model, design, episode)
+        names = RobotNames(RobotModel(design, project.config.project.robot))
+        label = f"{design_label(design_id)}/{episode_label(episode_id)}"
+        with _Writer(path, application_id(project.root), label, episode_blueprint(names)) as rec:
+            rec.send_recording_name(label)
+            _log_properties(rec, project, row, design, episode)
+            _log_episode(rec, names, design, episode, project.config.task)
         return path
     except Exception as exc:  # a recording must never cost an episode
         log.warning("could not record %s to %s: %s", episode_label(episode_id), path, exc)
@@ -90,6 +89,13 @@ def recording_on(project: Any, requested: bool) -> bool:
     """Recording is on unless coadapt.toml (`recording.enabled`) or the command (`--no-record`)
     turns it off."""
     return requested and project.config.recording.enabled
+
+
+def refresh_proposals(project: Any, requested: bool = True) -> None:
+    """proposals.rrd follows the store: rebuilt after anything that changes a design's figures
+    (a proposal, episodes stored or quarantined, an abandon, an as-built record)."""
+    if recording_on(project, requested):
+        record_proposals(project)
 
 
 def episode_recorder(project: Any, requested: bool) -> Any:
@@ -103,12 +109,70 @@ def episode_recorder(project: Any, requested: bool) -> Any:
     return record
 
 
-def _log_episode(rec: rr.RecordingStream, model: RobotModel, design: Any, episode: Episode) -> None:
+def step_times(steps: np.ndarray, rate: float) -> np.ndarray:
+    """Exact times of integer steps (timedelta64 ns): 41 steps at 20 Hz is 2.05 s, not 2.0499999."""
+    period_ns = 1_000_000_000 / rate
+    if period_ns.is_integer():
+        return (steps.astype(np.int64) * int(period_ns)).astype("timedelta64[ns]")
+    return np.round(steps * period_ns).astype(np.int64).astype("timedelta64[ns]")
+
+
+def end_reason(episode: Episode) -> str:
+    """Why the trial ended, as the recording and its properties say it."""
+    if episode.metadata.get("interrupted"):
+        return "interrupted (Ctrl-C): truncated"
+    if episode.terminated:
+        return "terminated (a fall or a safety stop)"
+    return "time limit: truncated"
+
+
+def _source_kind(episode: Episode) -> str:
+    simulated = episode.metadata.get("simulated")
+    if simulated is None:
+        return f"recorded file ({episode.source})"
+    return "simulation" if simulated else "robot"
+
+
+def _log_properties(rec: rr.RecordingStream, project: Any, row: Any, design: Any, episode: Episode) -> None:
+    """What the recording is, in the viewer's recording properties."""
+    metadata = episode.metadata
+    rec.send_property(
+        "episode",
+        rr.AnyValues(
+            source=_source_kind(episode),
+            adapter=str(metadata.get("adapter", episode.source)),
+            purpose=episode.purpose,
+            policy=str(metadata.get("policy", "recorded")),
+            seed=int(metadata["seed"]) if "seed" in metadata else -1,
+            steps=episode.n_steps,
+            episode_return=float(episode.episode_return),
+            terminated=episode.terminated,
+            truncated=episode.truncated,
+            end=end_reason(episode),
+            control_hz=float(metadata.get("control_hz", project.config.sim.control_hz)),
+        ),
+    )
+    rec.send_property(
+        "design",
+        rr.AnyValues(
+            label=row.label, origin=row.origin, as_built=row.as_built is not None, **dict(design.display())
+        ),
+    )
+    rec.send_property("tool", rr.AnyValues(coadapt_lab=__version__, robot=project.config.project.robot))
+
+
+def _log_episode(
+    rec: rr.RecordingStream, names: RobotNames, design: Any, episode: Episode, task: Any
+) -> None:
+    model = names.model
     n = episode.n_steps
     rate = float(episode.metadata.get("control_hz", 20.0))
     steps = np.arange(n + 1)
-    times = rr.TimeColumn("time", duration=steps / rate)
-    indexes = [rr.TimeColumn("step", sequence=steps), times]
+    indexes = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("time", duration=step_times(steps, rate))]
+    step_indexes = [
+        rr.TimeColumn("step", sequence=steps[1:]),
+        rr.TimeColumn("time", duration=step_times(steps[1:], rate)),
+    ]
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     table = "\n".join(f"| {name} | {shown} |" for name, shown in design.display())
     rec.log(
@@ -118,40 +182,93 @@ def _log_episode(rec: rr.RecordingStream, model: RobotModel, design: Any, episod
     )
     for name, mesh in link_meshes(model).items():
         rec.log(
-            entity(name),
+            names.link_entity(name),
             rr.Mesh3D(
                 vertex_positions=mesh.vertices,
                 triangle_indices=mesh.faces,
                 vertex_normals=mesh.vertex_normals,
+                albedo_factor=names.colour(name),
             ),
             static=True,
         )
+    root = model.description.root
+    rec.log(
+        f"{names.link_entity(root)}/heading",
+        rr.Arrows3D(
+            vectors=[[0.3, 0.0, 0.0]], origins=[[0.0, 0.0, 0.06]], colors=[(220, 40, 40)], labels=["+x"]
+        ),
+        static=True,
+    )
     joints = episode.observations[:, : model.n_joints].astype(np.float64)
     poses = episode.base_poses if episode.base_poses is not None else _standing_poses(model, n)
     frames = [model.forward_kinematics(q, pose) for q, pose in zip(joints, poses.astype(np.float64))]
     for link in model.links:
         matrices = np.stack([f[link.name] for f in frames])
         rec.send_columns(
-            entity(link.name),
+            names.link_entity(link.name),
             indexes=indexes,
             columns=rr.Transform3D.columns(translation=matrices[:, :3, 3], mat3x3=matrices[:, :3, :3]),
         )
-    rec.log("world/base_trajectory", rr.LineStrips3D([poses[:, :3]]), static=True)
-    step_indexes = [
-        rr.TimeColumn("step", sequence=steps[1:]),
-        rr.TimeColumn("time", duration=steps[1:] / rate),
-    ]
+    ground = np.column_stack([poses[:, 0], poses[:, 1], np.full(n + 1, 0.003)]).astype(np.float32)
+    rec.log("world/trail", rr.Points3D.from_fields(radii=0.008, colors=[(220, 40, 40)]), static=True)
+    rec.send_columns("world/trail", indexes=indexes, columns=rr.Points3D.columns(positions=ground))
     rewards = episode.rewards.astype(np.float64)
-    rec.send_columns("reward", indexes=step_indexes, columns=rr.Scalars.columns(scalars=rewards))
-    rec.send_columns("return", indexes=step_indexes, columns=rr.Scalars.columns(scalars=np.cumsum(rewards)))
+    for series, values, colour in (
+        ("reward", rewards, (52, 120, 220)),
+        ("return", np.cumsum(rewards), (230, 126, 34)),
+    ):
+        rec.log(f"rewards/{series}", rr.SeriesLines(names=series, colors=colour), static=True)
+        rec.send_columns(
+            f"rewards/{series}", indexes=step_indexes, columns=rr.Scalars.columns(scalars=values)
+        )
     targets = model.action_to_positions(episode.actions.astype(np.float64))
     for j, name in enumerate(model.joint_names):
+        path, colour = names.joint_entity(name), names.colour(model.joints[j].child)
+        rec.log(f"{path}/target", rr.SeriesLines(names="target (rad)", colors=TARGET_COLOUR), static=True)
+        rec.log(f"{path}/measured", rr.SeriesLines(names="measured (rad)", colors=colour), static=True)
         rec.send_columns(
-            f"joints/{name}/target", indexes=step_indexes, columns=rr.Scalars.columns(scalars=targets[:, j])
+            f"{path}/target", indexes=step_indexes, columns=rr.Scalars.columns(scalars=targets[:, j])
         )
         rec.send_columns(
-            f"joints/{name}/position", indexes=indexes, columns=rr.Scalars.columns(scalars=joints[:, j])
+            f"{path}/measured", indexes=indexes, columns=rr.Scalars.columns(scalars=joints[:, j])
         )
+    _log_facts_and_events(rec, episode, poses, task, rate)
+
+
+def _log_facts_and_events(
+    rec: rr.RecordingStream, episode: Episode, poses: np.ndarray, task: Any, rate: float
+) -> None:
+    """The episode's facts as a document, and its fall and its end as events on the timeline."""
+    walk = task.summary(poses.astype(np.float64)) if episode.base_poses is not None else None
+    facts = [
+        f"- {episode.purpose} episode, {episode.source}, policy {episode.metadata.get('policy', 'recorded')}",
+        f"- {episode.n_steps} steps at {rate:g} Hz ({episode.n_steps / rate:g} s), return {episode.episode_return:.2f}",
+        f"- end: {end_reason(episode)}",
+    ]
+    if walk is not None:
+        facts.append(f"- forward {walk.forward_m:.3f} m, heading change {walk.heading_change_rad:+.3f} rad")
+        facts.append(f"- {'FELL' if walk.fell else 'stayed up'}")
+    rec.log("episode", rr.TextDocument("\n".join(facts), media_type="text/markdown"), static=True)
+    fall_height = getattr(task, "fall_height", None)
+    if episode.base_poses is not None and fall_height is not None:
+        low = np.flatnonzero(poses[:, 2] < fall_height)
+        if len(low):
+            _event(
+                rec,
+                int(low[0]),
+                rate,
+                f"fell: base {poses[low[0], 2]:.3f} m high, below {fall_height:g} m",
+                "WARN",
+            )
+    _event(
+        rec, episode.n_steps, rate, f"end: {end_reason(episode)}", "WARN" if episode.terminated else "INFO"
+    )
+
+
+def _event(rec: rr.RecordingStream, step: int, rate: float, text: str, level: str) -> None:
+    rec.set_time("step", sequence=step)
+    rec.set_time("time", duration=step_times(np.array([step]), rate)[0])
+    rec.log("events", rr.TextLog(text, level=level))
 
 
 def _standing_poses(model: RobotModel, n: int) -> np.ndarray:
@@ -163,40 +280,110 @@ def _standing_poses(model: RobotModel, n: int) -> np.ndarray:
 
 
 def record_proposals(project: Any) -> Path | None:
-    """Rebuild recordings/proposals.rrd from the store (every design and its proposer details)."""
+    """Rebuild recordings/proposals.rrd from the store: every design with its best evaluation,
+    predicted value and parameters (mm, degrees), the design plane, each proposal's search."""
+    from coadapt_lab.project import best_evaluation_report
+
     path = project.recordings_dir / PROPOSALS_NAME
     try:
-        designs = project.store.designs()
-        counts = project.store.counts()
-        with _Writer(path, application_id(project.root), "proposals") as rec:
+        store, space = project.store, project.design_space
+        designs = store.designs()
+        evaluations = best_evaluation_report(store, project.config.sim.control_hz)
+        with _Writer(
+            path, application_id(project.root, "proposals"), "proposals", proposals_blueprint()
+        ) as rec:
+            rec.send_recording_name(f"{project.root.name}: proposals")
+            rec.send_property(
+                "tool", rr.AnyValues(coadapt_lab=__version__, robot=project.config.project.robot)
+            )
+            for series, colour in (
+                ("best_evaluation_return", (46, 160, 67)),
+                ("predicted_value", (230, 126, 34)),
+            ):
+                rec.log(
+                    f"designs/objective/{series}",
+                    rr.SeriesPoints(names=series.replace("_", " "), colors=colour, marker_sizes=6),
+                    static=True,
+                )
+            for parameter in space.parameters:
+                factor, unit = parameter.display_scale
+                rec.log(
+                    f"designs/params/{parameter.name}",
+                    rr.SeriesLines(names=f"{parameter.name} ({unit})"),
+                    static=True,
+                )
             for row in designs:
                 rec.set_time("design", sequence=row.id)
-                for name, value in row.params.items():
-                    rec.log(f"designs/params/{name}", rr.Scalars(value))
-                best = counts.get(row.id, (0, 0, None))[2]
-                if best is not None:
-                    rec.log("designs/best_return", rr.Scalars(best))
+                for parameter in space.parameters:
+                    factor, _ = parameter.display_scale
+                    rec.log(
+                        f"designs/params/{parameter.name}", rr.Scalars(row.params[parameter.name] * factor)
+                    )
+                if row.id in evaluations:
+                    rec.log(
+                        "designs/objective/best_evaluation_return", rr.Scalars(evaluations[row.id]["return"])
+                    )
                 if row.predicted_objective is not None:
-                    rec.log("designs/predicted_objective", rr.Scalars(row.predicted_objective))
-                details = row.proposer
-                history = details.get("history") or []
+                    rec.log("designs/objective/predicted_value", rr.Scalars(row.predicted_objective))
+                history = row.proposer.get("history") or []
                 if history:
                     rec.send_columns(
-                        f"proposals/{row.label}/best_value",
+                        f"proposals/{row.label}",
                         indexes=[rr.TimeColumn("iteration", sequence=np.arange(1, len(history) + 1))],
                         columns=rr.Scalars.columns(scalars=np.asarray(history, dtype=np.float64)),
                     )
-                lines = [
-                    f"{row.label}: {row.origin} ({details.get('strategy', row.origin)}), status {row.status}"
-                ]
-                lines += [f"  {k} = {v:.4f}" for k, v in row.params.items()]
-                for i, alternative in enumerate(details.get("alternatives", []), start=1):
-                    lines.append(f"  alternative {i}: predicted {alternative['predicted_objective']:.4f}")
-                rec.log(f"proposals/{row.label}/summary", rr.TextDocument("\n".join(lines)))
+            _log_design_plane(rec, designs, space)
+            rec.log(
+                "designs/summary",
+                rr.TextDocument(_designs_table(designs, evaluations, space), media_type="text/markdown"),
+                static=True,
+            )
         return path
     except Exception as exc:
         log.warning("could not record the proposals to %s: %s", path, exc)
         return None
+
+
+def _log_design_plane(rec: rr.RecordingStream, designs: list[Any], space: Any) -> None:
+    """Every design on the first two principal axes of the designs (scaled to [-1, 1])."""
+    if len(designs) < 2:
+        return
+    units = np.stack([space.to_unit(space.from_mapping(row.params).vector) for row in designs])
+    centred = units - units.mean(axis=0)
+    _, _, axes = np.linalg.svd(centred, full_matrices=False)
+    plane = (
+        centred @ axes[:2].T if len(axes) >= 2 else np.column_stack([centred @ axes[0], np.zeros(len(units))])
+    )
+    colours = {"initial": (52, 120, 220), "exploit": (230, 126, 34), "explore": (46, 160, 67)}
+    rec.log(
+        "designs/plane",
+        rr.Points2D(
+            plane * [1.0, -1.0],  # the viewer's y points down
+            labels=[row.label for row in designs],
+            colors=[colours.get(row.origin, (150, 150, 155)) for row in designs],
+            radii=0.03,
+            show_labels=True,
+        ),
+        static=True,
+    )
+
+
+def _designs_table(designs: list[Any], evaluations: dict[int, dict[str, Any]], space: Any) -> str:
+    header = ["design", "origin", "status", "best evaluation", "predicted", *space.names]
+    lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    for row in designs:
+        best = evaluations.get(row.id)
+        shown = dict(space.from_mapping(row.params).display())
+        cells = [
+            row.label,
+            row.origin,
+            row.status,
+            "-" if best is None else f"{best['return']:.2f}" + (" (fell)" if best["fell"] else ""),
+            "-" if row.predicted_objective is None else f"{row.predicted_objective:.3f}",
+            *(shown[name] for name in space.names),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 # reading back ---------------------------------------------------------------------------------

@@ -171,6 +171,22 @@ class RobotDescription:
     def link(self, name: str) -> LinkSpec:
         return next(link for link in self.links if link.name == name)
 
+    def limb_labels(self) -> dict[str, str]:
+        """limb -> the name a lab uses for it: its group and side ("front-left", the words of the
+        design parameters), where the group has one limb per side; else its own name."""
+        labels = {}
+        for limb in self.limbs:
+            mount = next(
+                j
+                for j in self.joints
+                if j.child.startswith(f"{limb.name}/") and not j.parent.startswith(f"{limb.name}/")
+            )
+            side = "left" if mount.origin[1] > 1e-9 else "right" if mount.origin[1] < -1e-9 else ""
+            labels[limb.name] = "-".join(filter(None, (limb.group, side))) or limb.name
+        if len(set(labels.values())) < len(labels):
+            return {limb.name: limb.name for limb in self.limbs}
+        return labels
+
 
 class _Reader:
     """Typed access to one TOML table, failing with the file, line and key."""

@@ -59,6 +59,7 @@ def run_episode(
             "n_clipped": n_clipped,
             "control_hz": adapter.spec.control_hz,
             "interrupted": interrupted,
+            "simulated": adapter.spec.can_mount,  # an adapter that mounts designs is a simulation
         },
     )
     return episode, interrupted

@@ -14,6 +14,7 @@ from coadapt_lab.ingest import import_files, store_episode
 from coadapt_lab.project import start_design
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
 from coadapt_lab.recording import episode_path, read_recording, record_episode, record_proposals
+from coadapt_lab.recording_layout import RobotNames
 from coadapt_lab.robot import RobotModel
 from coadapt_lab.rollout import run_episode
 from coadapt_lab.tasks import WalkForward
@@ -67,14 +68,17 @@ def test_a_simulated_episode_reads_back_with_its_steps_rewards_and_link_transfor
     assert path == episode_path(lab.recordings_dir, 1, episode_id) and path.is_file()
     data = read_recording(path)
     model = RobotModel(lab.design_space.original(), "daisy")
+    names = RobotNames(model)
     for link in model.links:
-        assert f"/world/robot/{link.name.replace('/', '-')}" in data
-    for name in ("/reward", "/return", "/design", "/world/base_trajectory", "/joints/leg1/shoulder/target"):
+        assert f"/{names.link_entity(link.name)}" in data
+    assert "/world/robot/middle-left/upper" in data  # leg3: the middle pair's left leg
+    for name in ("/rewards/reward", "/rewards/return", "/design", "/world/trail", "/joints/front-left/shoulder/target",
+                 "/joints/front-left/shoulder/measured", "/world/robot/chassis/heading", "/episode", "/events"):  # fmt: skip
         assert name in data, sorted(data)
-    rewards = column(data["/reward"], "Scalars:scalars")
+    rewards = column(data["/rewards/reward"], "Scalars:scalars")
     assert len(rewards) == episode.n_steps
     assert np.allclose([r[0] for r in rewards], episode.rewards, atol=1e-6)
-    upper = transforms(data["/world/robot/leg3-upper"])
+    upper = transforms(data["/world/robot/middle-left/upper"])
     assert len(upper) == episode.n_steps + 1
     for step in (0, episode.n_steps // 2, episode.n_steps):
         expected = model.forward_kinematics(
@@ -96,7 +100,7 @@ def test_the_proposals_recording_holds_each_proposals_search(project):
     propose_next(project, ProposalOptions("q", "pso", "random"))
     project.store.set_design_status(1, "retired")
     data = read_recording(record_proposals(project))
-    assert "/designs/params/front_upper" in data and "/proposals/design-0001/summary" in data
+    assert "/designs/params/front_upper" in data and "/designs/summary" in data
 
 
 def test_view_prints_the_files_and_names_a_corrupt_recording(lab):
@@ -120,3 +124,98 @@ def test_a_failed_recording_is_a_warning_and_the_episode_is_kept(lab, caplog):
         assert record_episode(lab, episode_id, 1, episode) is None
     assert "could not record episode-0001" in caplog.text
     assert lab.store.episode(episode_id).n_steps == episode.n_steps
+
+
+# what the viewer shows (issue 16) -------------------------------------------------------------
+def _blueprint_views(path):
+    """(kind, name, origin) of every view in the file's blueprint, and the container names."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    (blueprint,) = reader.blueprints()
+    views, containers = [], []
+    for chunk in reader.stream(store=blueprint).collect().stream():
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if "ViewBlueprint:class_identifier" in names:
+            views.append(
+                tuple(
+                    batch.column(f"ViewBlueprint:{c}").to_pylist()[0][0]
+                    for c in ("class_identifier", "display_name", "space_origin")
+                )
+            )
+        if "ContainerBlueprint:display_name" in names:
+            containers.append(batch.column("ContainerBlueprint:display_name").to_pylist()[0][0])
+    return views, containers, reader.recordings()[0].application_id, blueprint.application_id
+
+
+def _properties(data, group):
+    (batch,) = [b for b in data[f"/__properties/{group}"]]
+    return {
+        name: batch.column(name).to_pylist()[0][0]
+        for name in batch.schema.names
+        if ":" not in name and name != "rerun.controls.RowId"
+    }
+
+
+def test_an_episode_recording_carries_its_layout_and_says_what_it_is(lab):
+    episode, _ = simulated_episode(lab)
+    path = record_episode(lab, store_episode(lab, 1, episode), 1, episode)
+    views, containers, app_id, blueprint_app = _blueprint_views(path)
+    assert app_id == blueprint_app and app_id.endswith("-episodes")
+    kinds = {(kind, name): origin for kind, name, origin in views}
+    assert kinds[("3D", "robot")] == "/world"
+    assert kinds[("TimeSeries", "reward and return")] == "/rewards"
+    assert kinds[("TimeSeries", "shoulder (moves upper)")].startswith("/joints/")
+    joint_views = [origin for kind, _, origin in views if origin.startswith("/joints/")]
+    assert len(joint_views) == 18 and "/joints/rear-right/elbow" in joint_views
+    assert {"front-left", "middle-right", "rear-right"} <= set(containers)
+    assert ("TextDocument", "design", "/design") in views and ("TextLog", "events", "/events") in views
+
+    data = read_recording(path)
+    facts = _properties(data, "episode")
+    assert facts["source"] == "simulation" and facts["purpose"] == "train"
+    assert facts["steps"] == episode.n_steps and facts["seed"] == 0
+    assert facts["truncated"] is True and facts["end"] == "time limit: truncated"
+    design = _properties(data, "design")
+    assert design["label"] == "design-0001" and design["front_upper"] == "325.0 mm"
+    assert _properties(data, "tool")["coadapt_lab"]
+    rows = [b for b in data["/rewards/reward"] if "time" in b.schema.names]
+    nanos = rows[0].column("time").cast("int64").to_pylist()
+    assert nanos[20] == 1_050_000_000  # step 21 at 20 Hz: exact, from integer steps
+
+
+def test_a_fall_is_an_event_at_its_step(lab, tmp_path):
+    fallen = episode_arrays(np.random.default_rng(1))
+    fallen.base_poses[9:, 2] = 0.05  # the chassis drops below fall_height (0.08 m) at step 9
+    fallen.observations[9:, 42] = 0.05
+    report = import_files(lab, [write_file(tmp_path / "fall.npz", fallen)], train=False)
+    path = record_episode(lab, report.imported[0][1], 1, lab.store.episode(report.imported[0][1]))
+    events = read_recording(path)["/events"]
+    logged = sorted(
+        (step, text[0])
+        for b in events
+        for step, text in zip(b.column("step").to_pylist(), b.column("TextLog:text").to_pylist())
+    )
+    assert (9, "fell: base 0.050 m high, below 0.08 m") in logged
+    assert logged[-1][0] == fallen.n_steps and logged[-1][1].startswith("end: time limit")
+    assert _properties(read_recording(path), "episode")["source"].startswith("recorded file")
+
+
+def test_proposals_have_their_own_layout_and_follow_an_ingest(lab):
+    lab = small(lab, schedule__eval_every=1)
+    lab.close()
+    root = str(lab.root)
+    result = run_cli("ingest-episodes", "--adapter", "daisy-sim", "--episodes", "1", "-p", root)
+    assert result.returncode == 0, result.stderr
+    path = lab.recordings_dir / "proposals.rrd"
+    views, _, app_id, _ = _blueprint_views(path)
+    assert app_id.endswith("-proposals")
+    assert ("TimeSeries", "best evaluation return and predicted value", "/designs/objective") in views
+    assert ("TimeSeries", "parameters (mm, deg)", "/designs/params") in views
+    data = read_recording(path)
+    best = column(data["/designs/objective/best_evaluation_return"], "Scalars:scalars")
+    status = __import__("json").loads(run_cli("status", "--json", "-p", root).stdout)
+    assert [b[0] for b in best] == [pytest.approx(status["designs"][0]["best_evaluation"]["return"])]
+    upper = column(data["/designs/params/front_upper"], "Scalars:scalars")
+    assert [u[0] for u in upper] == [pytest.approx(325.0)]  # mm, as the lab reads it
