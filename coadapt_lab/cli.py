@@ -687,6 +687,12 @@ def view(
     design: Annotated[Optional[int], typer.Option(help="All recorded episodes of this design.")] = None,
     episode: Annotated[Optional[int], typer.Option(help="One recorded episode.")] = None,
     proposals: Annotated[bool, typer.Option("--proposals", help="The proposals recording.")] = False,
+    compare: Annotated[
+        Optional[tuple[int, int]],
+        typer.Option(
+            help="Two designs' best evaluations side by side (written to recordings/compare-*.rrd)."
+        ),
+    ] = None,
     print_only: Annotated[
         bool, typer.Option("--print", help="Print the viewer command and the files instead of spawning it.")
     ] = False,
@@ -697,10 +703,15 @@ def view(
     import subprocess
 
     from coadapt_lab.project import open_project
-    from coadapt_lab.recording import recordings_to_view, viewer_command
+    from coadapt_lab.recording import record_comparison, recordings_to_view, viewer_command
 
     with open_project(project) as opened:
-        files = recordings_to_view(opened, design, episode, proposals)
+        if compare is not None:  # a derived file under recordings/, written without the lock
+            if opened.read_only:
+                raise LabError(f"{opened.root} is read-only: --compare writes its comparison recording there")
+            files = [record_comparison(opened, compare)]
+        else:
+            files = recordings_to_view(opened, design, episode, proposals)
     command = viewer_command(files)
     if print_only:
         out.print(shlex.join(command), markup=False, soft_wrap=True)

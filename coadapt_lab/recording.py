@@ -25,7 +25,13 @@ import rerun as rr
 from coadapt_lab import __version__
 from coadapt_lab.episodes import Episode
 from coadapt_lab.errors import LabError
-from coadapt_lab.recording_layout import TARGET_COLOUR, RobotNames, episode_blueprint, proposals_blueprint
+from coadapt_lab.recording_layout import (
+    TARGET_COLOUR,
+    RobotNames,
+    comparison_blueprint,
+    episode_blueprint,
+    proposals_blueprint,
+)
 from coadapt_lab.robot import RobotModel
 from coadapt_lab.robot_meshes import link_meshes
 from coadapt_lab.store import design_label, episode_label
@@ -161,18 +167,23 @@ def _log_properties(rec: rr.RecordingStream, project: Any, row: Any, design: Any
     rec.send_property("tool", rr.AnyValues(coadapt_lab=__version__, robot=project.config.project.robot))
 
 
+def _timelines(n_steps: int, rate: float) -> tuple[list[Any], list[Any]]:
+    """The `step` and `time` indexes of the n+1 states and of the n steps (rewards, actions)."""
+    steps = np.arange(n_steps + 1)
+    states = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("time", duration=step_times(steps, rate))]
+    actions = [
+        rr.TimeColumn("step", sequence=steps[1:]),
+        rr.TimeColumn("time", duration=step_times(steps[1:], rate)),
+    ]
+    return states, actions
+
+
 def _log_episode(
     rec: rr.RecordingStream, names: RobotNames, design: Any, episode: Episode, task: Any
 ) -> None:
     model = names.model
-    n = episode.n_steps
     rate = float(episode.metadata.get("control_hz", 20.0))
-    steps = np.arange(n + 1)
-    indexes = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("time", duration=step_times(steps, rate))]
-    step_indexes = [
-        rr.TimeColumn("step", sequence=steps[1:]),
-        rr.TimeColumn("time", duration=step_times(steps[1:], rate)),
-    ]
+    states, actions = _timelines(episode.n_steps, rate)
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     table = "\n".join(f"| {name} | {shown} |" for name, shown in design.display())
     rec.log(
@@ -180,6 +191,25 @@ def _log_episode(
         rr.TextDocument(f"| parameter | value |\n| --- | --- |\n{table}", media_type="text/markdown"),
         static=True,
     )
+    poses = _log_body(rec, names, episode, states)
+    _log_rewards(rec, "rewards", episode, actions)
+    targets = model.action_to_positions(episode.actions.astype(np.float64))
+    for j, name in enumerate(model.joint_names):
+        path, colour = names.joint_entity(name), names.colour(model.joints[j].child)
+        rec.log(f"{path}/target", rr.SeriesLines(names="target (rad)", colors=TARGET_COLOUR), static=True)
+        rec.log(f"{path}/measured", rr.SeriesLines(names="measured (rad)", colors=colour), static=True)
+        rec.send_columns(f"{path}/target", indexes=actions, columns=rr.Scalars.columns(scalars=targets[:, j]))
+        measured = episode.observations[:, j].astype(np.float64)
+        rec.send_columns(f"{path}/measured", indexes=states, columns=rr.Scalars.columns(scalars=measured))
+    _log_facts_and_events(rec, episode, poses, task, rate)
+
+
+def _log_body(
+    rec: rr.RecordingStream, names: RobotNames, episode: Episode, states: list[Any], offset_y: float = 0.0
+) -> np.ndarray:
+    """The robot's meshes, heading arrow, per-step link transforms and ground track under
+    `names.world`, shifted `offset_y` sideways (designs side by side); returns the base poses."""
+    model, n = names.model, episode.n_steps
     for name, mesh in link_meshes(model).items():
         rec.log(
             names.link_entity(name),
@@ -191,48 +221,45 @@ def _log_episode(
             ),
             static=True,
         )
-    root = model.description.root
     rec.log(
-        f"{names.link_entity(root)}/heading",
+        f"{names.link_entity(model.description.root)}/heading",
         rr.Arrows3D(
-            vectors=[[0.3, 0.0, 0.0]], origins=[[0.0, 0.0, 0.06]], colors=[(220, 40, 40)], labels=["+x"]
+            vectors=[[0.45, 0.0, 0.0]],
+            origins=[[0.0, 0.0, 0.12]],
+            radii=0.012,
+            colors=[(220, 40, 40)],
+            labels=["+x"],
         ),
         static=True,
     )
     joints = episode.observations[:, : model.n_joints].astype(np.float64)
-    poses = episode.base_poses if episode.base_poses is not None else _standing_poses(model, n)
-    frames = [model.forward_kinematics(q, pose) for q, pose in zip(joints, poses.astype(np.float64))]
+    poses = (episode.base_poses if episode.base_poses is not None else _standing_poses(model, n)).astype(
+        np.float64
+    )
+    shifted = poses.copy()
+    shifted[:, 1] += offset_y
+    frames = [model.forward_kinematics(q, pose) for q, pose in zip(joints, shifted)]
     for link in model.links:
         matrices = np.stack([f[link.name] for f in frames])
         rec.send_columns(
             names.link_entity(link.name),
-            indexes=indexes,
+            indexes=states,
             columns=rr.Transform3D.columns(translation=matrices[:, :3, 3], mat3x3=matrices[:, :3, :3]),
         )
-    ground = np.column_stack([poses[:, 0], poses[:, 1], np.full(n + 1, 0.003)]).astype(np.float32)
-    rec.log("world/trail", rr.Points3D.from_fields(radii=0.008, colors=[(220, 40, 40)]), static=True)
-    rec.send_columns("world/trail", indexes=indexes, columns=rr.Points3D.columns(positions=ground))
+    ground = np.column_stack([shifted[:, 0], shifted[:, 1], np.full(n + 1, 0.003)]).astype(np.float32)
+    rec.log(f"{names.world}/trail", rr.Points3D.from_fields(radii=0.008, colors=[(220, 40, 40)]), static=True)
+    rec.send_columns(f"{names.world}/trail", indexes=states, columns=rr.Points3D.columns(positions=ground))
+    return poses
+
+
+def _log_rewards(rec: rr.RecordingStream, prefix: str, episode: Episode, actions: list[Any]) -> None:
     rewards = episode.rewards.astype(np.float64)
     for series, values, colour in (
         ("reward", rewards, (52, 120, 220)),
         ("return", np.cumsum(rewards), (230, 126, 34)),
     ):
-        rec.log(f"rewards/{series}", rr.SeriesLines(names=series, colors=colour), static=True)
-        rec.send_columns(
-            f"rewards/{series}", indexes=step_indexes, columns=rr.Scalars.columns(scalars=values)
-        )
-    targets = model.action_to_positions(episode.actions.astype(np.float64))
-    for j, name in enumerate(model.joint_names):
-        path, colour = names.joint_entity(name), names.colour(model.joints[j].child)
-        rec.log(f"{path}/target", rr.SeriesLines(names="target (rad)", colors=TARGET_COLOUR), static=True)
-        rec.log(f"{path}/measured", rr.SeriesLines(names="measured (rad)", colors=colour), static=True)
-        rec.send_columns(
-            f"{path}/target", indexes=step_indexes, columns=rr.Scalars.columns(scalars=targets[:, j])
-        )
-        rec.send_columns(
-            f"{path}/measured", indexes=indexes, columns=rr.Scalars.columns(scalars=joints[:, j])
-        )
-    _log_facts_and_events(rec, episode, poses, task, rate)
+        rec.log(f"{prefix}/{series}", rr.SeriesLines(names=series, colors=colour), static=True)
+        rec.send_columns(f"{prefix}/{series}", indexes=actions, columns=rr.Scalars.columns(scalars=values))
 
 
 def _log_facts_and_events(
@@ -290,7 +317,7 @@ def record_proposals(project: Any) -> Path | None:
         designs = store.designs()
         evaluations = best_evaluation_report(store, project.config.sim.control_hz)
         with _Writer(
-            path, application_id(project.root, "proposals"), "proposals", proposals_blueprint()
+            path, application_id(project.root, "proposals"), "proposals", proposals_blueprint(space)
         ) as rec:
             rec.send_recording_name(f"{project.root.name}: proposals")
             rec.send_property(
@@ -308,16 +335,17 @@ def record_proposals(project: Any) -> Path | None:
             for parameter in space.parameters:
                 factor, unit = parameter.display_scale
                 rec.log(
-                    f"designs/params/{parameter.name}",
-                    rr.SeriesLines(names=f"{parameter.name} ({unit})"),
+                    f"designs/params/{unit}/{parameter.name}",
+                    rr.SeriesPoints(names=f"{parameter.name} ({unit})", marker_sizes=4),
                     static=True,
                 )
             for row in designs:
                 rec.set_time("design", sequence=row.id)
                 for parameter in space.parameters:
-                    factor, _ = parameter.display_scale
+                    factor, unit = parameter.display_scale
                     rec.log(
-                        f"designs/params/{parameter.name}", rr.Scalars(row.params[parameter.name] * factor)
+                        f"designs/params/{unit}/{parameter.name}",
+                        rr.Scalars(row.params[parameter.name] * factor),
                     )
                 if row.id in evaluations:
                     rec.log(
@@ -384,6 +412,52 @@ def _designs_table(designs: list[Any], evaluations: dict[int, dict[str, Any]], s
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def record_comparison(project: Any, design_ids: tuple[int, int]) -> Path:
+    """recordings/compare-design-A-design-B.rrd: two designs' best evaluations side by side (one
+    metre apart sideways, on one clock), their returns in one plot, their parameters in a table.
+    LabError when a design has no evaluation recorded."""
+    store = project.store
+    best = store.best_evaluations()
+    labels = [design_label(d) for d in design_ids]
+    path = project.recordings_dir / f"compare-{labels[0]}-{labels[1]}.rrd"
+    episodes = []
+    for design_id in design_ids:
+        row = store.design(design_id)
+        if design_id not in best:
+            raise LabError(f"{row.label} has no evaluation episode to compare: run its trials first")
+        episodes.append((row, store.episode(best[design_id].id), best[design_id].id))
+    with _Writer(
+        path, application_id(project.root, "comparisons"), path.stem, comparison_blueprint(labels)
+    ) as rec:
+        rec.send_recording_name(f"{labels[0]} vs {labels[1]}")
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        lines = ["| parameter | " + " | ".join(labels) + " |", "| --- |" + " --- |" * len(labels)]
+        shown = [
+            dict(project.design_space.from_mapping(row.effective_params).display()) for row, _, _ in episodes
+        ]
+        lines += [
+            f"| {name} | " + " | ".join(s[name] for s in shown) + " |" for name in project.design_space.names
+        ]
+        lines.append("| episode | " + " | ".join(episode_label(e) for _, _, e in episodes) + " |")
+        rec.log("designs", rr.TextDocument("\n".join(lines), media_type="text/markdown"), static=True)
+        for i, ((row, episode, _), colour) in enumerate(zip(episodes, ((230, 126, 34), (52, 120, 220)))):
+            model = RobotModel(
+                project.design_space.from_mapping(row.effective_params), project.config.project.robot
+            )
+            states, actions = _timelines(episode.n_steps, float(episode.metadata.get("control_hz", 20.0)))
+            _log_body(rec, RobotNames(model, world=f"world/{row.label}"), episode, states, offset_y=-1.0 * i)
+            rec.log(
+                f"returns/{row.label}",
+                rr.SeriesLines(names=f"{row.label} return", colors=colour),
+                static=True,
+            )
+            returns = np.cumsum(episode.rewards.astype(np.float64))
+            rec.send_columns(
+                f"returns/{row.label}", indexes=actions, columns=rr.Scalars.columns(scalars=returns)
+            )
+    return path
 
 
 # reading back ---------------------------------------------------------------------------------

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import rerun.blueprint as rrb
 
+from coadapt_lab.designs import DesignSpace
 from coadapt_lab.robot import RobotModel
 
 # a colour per limb group (RGB), so front, middle and rear legs are told apart at a glance
@@ -37,6 +38,7 @@ class RobotNames:
     """How one robot's links and joints are named in its recordings."""
 
     model: RobotModel
+    world: str = "world"  # the entity the robot lives under (one per design in a comparison)
 
     @property
     def labels(self) -> dict[str, str]:
@@ -48,7 +50,7 @@ class RobotNames:
 
     def link_entity(self, link: str) -> str:
         label, short = self._split(link)
-        return f"world/robot/{label}/{short}" if label else f"world/robot/{short}"
+        return f"{self.world}/robot/{label}/{short}" if label else f"{self.world}/robot/{short}"
 
     def joint_entity(self, joint: str) -> str:
         label, short = self._split(joint)
@@ -99,7 +101,20 @@ def episode_blueprint(names: RobotNames) -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial3DView(name="robot", origin="/world"),
+                rrb.Spatial3DView(
+                    name="robot",
+                    origin="/world",
+                    # the ground track grows from the start to the cursor; meshes and transforms
+                    # show the cursor's pose
+                    time_ranges=[
+                        rrb.VisibleTimeRange(
+                            timeline,
+                            start=rrb.TimeRangeBoundary.infinite(),
+                            end=rrb.TimeRangeBoundary.cursor_relative(),
+                        )
+                        for timeline in ("time", "step")
+                    ],
+                ),
                 rrb.TextLogView(name="events", origin="/events"),
                 row_shares=[5, 1],
             ),
@@ -120,9 +135,9 @@ def episode_blueprint(names: RobotNames) -> rrb.Blueprint:
     )
 
 
-def proposals_blueprint() -> rrb.Blueprint:
+def proposals_blueprint(space: DesignSpace) -> rrb.Blueprint:
     """Designs along the `design` timeline: best evaluation and predicted value in one plot, the
-    parameters in mm and degrees, the designs on their first two principal axes, the optimiser's
+    parameters in mm and in degrees (a plot per unit), the designs on their first two principal axes, the optimiser's
     progress and every design's summary."""
     return rrb.Blueprint(
         rrb.Horizontal(
@@ -130,7 +145,10 @@ def proposals_blueprint() -> rrb.Blueprint:
                 rrb.TimeSeriesView(
                     name="best evaluation return and predicted value", origin="/designs/objective"
                 ),
-                rrb.TimeSeriesView(name="parameters (mm, deg)", origin="/designs/params"),
+                *[
+                    rrb.TimeSeriesView(name=f"parameters ({unit})", origin=f"/designs/params/{unit}")
+                    for unit in dict.fromkeys(p.display_scale[1] for p in space.parameters)
+                ],
                 rrb.TimeSeriesView(name="optimiser: best predicted value per iteration", origin="/proposals"),
             ),
             rrb.Vertical(
@@ -142,4 +160,21 @@ def proposals_blueprint() -> rrb.Blueprint:
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="expanded", timeline="design"),
+    )
+
+
+def comparison_blueprint(labels: list[str]) -> rrb.Blueprint:
+    """Two designs' evaluations in one 3-D view on one clock, their returns in one plot."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name=" vs ".join(labels), origin="/world"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="return", origin="/returns"),
+                rrb.TextDocumentView(name="designs", origin="/designs"),
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="expanded", timeline="time"),
     )

@@ -100,7 +100,7 @@ def test_the_proposals_recording_holds_each_proposals_search(project):
     propose_next(project, ProposalOptions("q", "pso", "random"))
     project.store.set_design_status(1, "retired")
     data = read_recording(record_proposals(project))
-    assert "/designs/params/front_upper" in data and "/designs/summary" in data
+    assert "/designs/params/mm/front_upper" in data and "/designs/summary" in data
 
 
 def test_view_prints_the_files_and_names_a_corrupt_recording(lab):
@@ -212,10 +212,34 @@ def test_proposals_have_their_own_layout_and_follow_an_ingest(lab):
     views, _, app_id, _ = _blueprint_views(path)
     assert app_id.endswith("-proposals")
     assert ("TimeSeries", "best evaluation return and predicted value", "/designs/objective") in views
-    assert ("TimeSeries", "parameters (mm, deg)", "/designs/params") in views
+    assert ("TimeSeries", "parameters (mm)", "/designs/params/mm") in views
+    assert ("TimeSeries", "parameters (deg)", "/designs/params/deg") in views
     data = read_recording(path)
     best = column(data["/designs/objective/best_evaluation_return"], "Scalars:scalars")
     status = __import__("json").loads(run_cli("status", "--json", "-p", root).stdout)
     assert [b[0] for b in best] == [pytest.approx(status["designs"][0]["best_evaluation"]["return"])]
-    upper = column(data["/designs/params/front_upper"], "Scalars:scalars")
+    upper = column(data["/designs/params/mm/front_upper"], "Scalars:scalars")
     assert [u[0] for u in upper] == [pytest.approx(325.0)]  # mm, as the lab reads it
+
+
+def test_view_compare_puts_two_designs_best_evaluations_side_by_side(lab):
+    from coadapt_lab.episodes import Episode
+
+    episode, _ = simulated_episode(lab)
+    evaluation = Episode(**{**episode.__dict__, "purpose": "eval"})
+    store_episode(lab, 1, evaluation)
+    longer = lab.design_space.from_mapping({"front_upper": 0.4}, base=lab.design_space.original())
+    start_design(lab, longer.as_dict(), "manual")
+    root = str(lab.root)
+    assert_user_error(
+        run_cli("view", "--compare", "1", "2", "--print", "-p", root), "design-0002", "no evaluation"
+    )
+    store_episode(lab, 2, Episode(**{**evaluation.__dict__, "actions": evaluation.actions * 0.5}))
+    result = run_cli("view", "--compare", "1", "2", "--print", "-p", root)
+    assert result.returncode == 0, result.stderr
+    assert "compare-design-0001-design-0002.rrd" in result.stdout
+    data = read_recording(lab.recordings_dir / "compare-design-0001-design-0002.rrd")
+    first = transforms(data["/world/design-0001/robot/chassis"])
+    second = transforms(data["/world/design-0002/robot/chassis"])
+    assert np.allclose(second[:, 1, 3], first[:, 1, 3] - 1.0, atol=1e-5)  # a metre apart, same motion
+    assert {"/returns/design-0001", "/returns/design-0002", "/designs"} <= set(data)
