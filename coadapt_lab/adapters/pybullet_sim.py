@@ -24,6 +24,7 @@ from coadapt_lab.adapters.base import AdapterSpec
 from coadapt_lab.config import SimConfig
 from coadapt_lab.designs import Design, DesignSpace
 from coadapt_lab.errors import AdapterError
+from coadapt_lab.observation import build_observation, euler_from_quaternion
 from coadapt_lab.robot import RobotModel
 from coadapt_lab.robot_description import robot_description
 from coadapt_lab.urdf import PLANAR_JOINTS, urdf_path
@@ -156,7 +157,7 @@ class PyBulletSimAdapter:
         self._targets = start.copy()
         self._torques = np.zeros(model.n_joints)
         self._ready = True
-        self._start_yaw = p.getEulerFromQuaternion(self._root_state()[1])[2]  # yaw is observed from here
+        self._start_yaw = euler_from_quaternion(self._root_state()[1])[2]  # yaw is observed from here
         return self._observe()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
@@ -199,19 +200,16 @@ class PyBulletSimAdapter:
         positions = np.array([s[0] for s in states])
         velocities = np.array([s[1] for s in states])
         position, orientation, linear, angular = self._root_state()
-        rotation = np.array(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
-        vx, vy, vz = rotation.T @ np.asarray(linear)
-        roll, pitch, yaw = p.getEulerFromQuaternion(orientation)
-        yaw = (yaw - self._start_yaw + np.pi) % (
-            2 * np.pi
-        ) - np.pi  # from the start's heading (docs/conventions.md)
-        base = {
-            "vx": vx, "vy": vy, "vz": vz, "roll": roll, "pitch": pitch, "yaw": yaw, "height": position[2],
-            "forward_speed": linear[0], "vertical_speed": linear[2], "pitch_rate": angular[1],
-        }  # fmt: skip
-        base_values = [base[name] for name in self.model.description.observation_base]
-        observation = np.concatenate([positions, velocities, base_values]).astype(np.float32)
         base_pose = np.array([*position, *orientation])
+        observation = build_observation(
+            self.model,
+            positions,
+            velocities,
+            base_pose,
+            np.asarray(linear),
+            np.asarray(angular),
+            self._start_yaw,
+        )
         chassis_contact = bool(p.getContactPoints(self._body, self._plane, self._root, -1))
         flipped = self.task.flipped(base_pose)
         terminated = (self.config.terminate_on_flip and flipped) or (
