@@ -11,7 +11,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	# The CPU wheel of torch first, so the project's torch range installs nothing more.
 	$(BIN)/python -m pip install --quiet torch==2.13.0
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,hebi]'
+	# hebi-py declares numpy<2 but runs on the numpy 2 rerun-sdk needs (docs/hebi-daisy.md)
+	$(BIN)/python -m pip install --quiet --no-deps hebi-py==2.16.1
 	touch $(STAMP)
 
 demo: $(STAMP)

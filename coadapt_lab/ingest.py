@@ -310,8 +310,8 @@ def run_trials(
             f"adapter spec has {adapter.spec.n_obs} observations and {adapter.spec.n_act} actions: "
             f"expected {layout.n_obs} and {layout.n_act} for robot {layout.robot}"
         )
-    if adapter.spec.can_mount:
-        adapter.mount(project.design_space.from_mapping(row.effective_params))
+    # a simulation builds the design; a robot's adapter learns its limits and stand pose from it
+    adapter.mount(project.design_space.from_mapping(row.effective_params))
     learner = Learner.open(project)
     learner.catch_up()
     scaled = learner.scaled_design(row.id)
@@ -335,7 +335,9 @@ def run_trials(
             if progress:  # reported once stored, before the round: a stop in training keeps it
                 progress(entry)
         if interrupted:
-            report.interrupted = (
+            reason = episode.metadata.get("stop_reason") if episode else None
+            stopped = f"safety stop ({reason}): " if reason and reason != "Ctrl-C" else ""
+            report.interrupted = stopped + (
                 f"the training episode in flight is stored as {episode_label(entry['id'])} (truncated at "
                 f"{entry['steps']} steps)"
                 if entry

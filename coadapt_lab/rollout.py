@@ -22,11 +22,13 @@ def run_episode(
     purpose: str = "train",
     source: str = "adapter",
 ) -> tuple[Episode | None, bool]:
-    """(episode, interrupted). Ctrl-C during a step ends the trial early: the steps taken so far
-    come back as a truncated episode (None when there were none) and `interrupted` is True."""
+    """(episode, interrupted). Ctrl-C during a step, or a safety stop the adapter reports as
+    info["stop"] (its reason), ends the trial early: the steps taken so far come back as a
+    truncated episode (None when there were none), `interrupted` is True and the metadata's
+    `stop_reason` says why."""
     observation, info = adapter.reset(seed)
     observations, actions, poses = [observation], [], [info["base_pose"]]
-    terminated, interrupted, n_clipped = False, False, 0
+    terminated, interrupted, n_clipped, stop_reason = False, False, 0, None
     try:
         for _ in range(adapter.spec.episode_steps):
             action = np.asarray(policy(observation), dtype=np.float32)
@@ -38,8 +40,11 @@ def run_episode(
             if info["terminated"]:
                 terminated = True
                 break
+            if info.get("stop"):  # a robot's safety stop: the trial ends here, truncated
+                interrupted, stop_reason = True, str(info["stop"])
+                break
     except KeyboardInterrupt:
-        interrupted = True
+        interrupted, stop_reason = True, "Ctrl-C"
         observations = observations[: len(actions) + 1]
         poses = poses[: len(actions) + 1]
     if not actions:
@@ -59,7 +64,14 @@ def run_episode(
             "n_clipped": n_clipped,
             "control_hz": adapter.spec.control_hz,
             "interrupted": interrupted,
-            "simulated": adapter.spec.can_mount,  # an adapter that mounts designs is a simulation
+            "stop_reason": stop_reason,
+            # an adapter that mounts designs is a simulation (HEBI's imitation group says so too)
+            "simulated": bool(adapter.spec.extra.get("simulated", adapter.spec.can_mount)),
+            **(
+                {"pose_source": str(adapter.spec.extra["pose_source"])}
+                if "pose_source" in adapter.spec.extra
+                else {}
+            ),
         },
     )
     return episode, interrupted

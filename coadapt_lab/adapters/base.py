@@ -40,7 +40,10 @@ class HardwareAdapter(Protocol):
 
     spec: AdapterSpec
 
-    def mount(self, design: Design) -> None: ...
+    def mount(self, design: Design) -> None:
+        """The design on the body before its trials: a simulation builds it (can_mount); a real
+        robot's adapter takes its joint limits and stand pose from it (the lab built it)."""
+        ...
 
     def reset(self, seed: int) -> tuple[np.ndarray, dict[str, Any]]: ...
 

@@ -8,7 +8,8 @@ from the population buffer; the population networks train on every design's data
 from __future__ import annotations
 
 import random
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,19 @@ PROGRESS_EVERY = 25  # updates between progress reports
 def _tell(progress: Progress | None, done: int, total: int) -> None:
     if progress is not None and (done % PROGRESS_EVERY == 0 or done == total):
         progress(done, total)
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """Act on one observation with one thread: a pool's threads, asleep between control steps,
+    take about 9 ms to wake on a 2-core machine (a fifth of a 20 Hz period); one thread acts in
+    about 1.5 ms (bench/hebi_loop.py). Training keeps every thread."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 class CoadaptationAgent:
@@ -88,7 +102,7 @@ class CoadaptationAgent:
         """(n_act,) action in [-1, 1] for one observation of the robot."""
         sac = self.population if population else self.individual
         x = torch.from_numpy(np.concatenate([observation, scaled_design]).astype(np.float32))[None]
-        with torch.no_grad():
+        with torch.no_grad(), one_thread():
             if deterministic:
                 action = sac.actor.deterministic(x)
             else:

@@ -1,0 +1,272 @@
+"""The HEBI Daisy hexapod on the bench (docs/hebi-daisy.md): 18 X-series modules of family
+`Daisy` named L1_J1_base ... L6_J3_elbow, driven through hebi-py at 200 Hz feedback, with the
+body pose from a pose source (adapters/pose_sources.py).
+
+Actions map to joint targets through the same robot model as the simulation (the design's
+limits and stand pose), observations are built by the same code (observation.py). Safety: a soft
+start to the stand pose before each trial; targets clipped to the joint limits and moved no
+faster than each joint's top speed; the modules' efforts limited to the actuators' outputs;
+a lost pose, a module that stops answering or a tilt past the limit stops the trial at once
+(commands cleared, the episode stored truncated with the reason, as Ctrl-C does).
+
+`hebi-daisy-imitation` runs the same loop against HEBI's own offline stand-in for the modules
+(`hebi.util.create_imitation_group`: positions follow commands): a dry run without a robot.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from coadapt_lab.adapters.base import AdapterSpec
+from coadapt_lab.adapters.pose_sources import NoPoseSource, PoseLost, open_pose_source
+from coadapt_lab.config import SimConfig
+from coadapt_lab.designs import Design, DesignSpace
+from coadapt_lab.errors import AdapterError
+from coadapt_lab.observation import build_observation, euler_from_quaternion
+from coadapt_lab.robot import RobotModel
+
+FAMILY = "Daisy"
+FEEDBACK_HZ = 200.0  # HEBI's Daisy controller
+COMMAND_LIFETIME_MS = 500  # modules stop acting on a command this old (they go limp)
+SOFT_START_S = 3.0  # to the stand pose before each trial
+TILT_LIMIT_RAD = math.radians(40)  # roll or pitch past this stops the trial
+FEEDBACK_TIMEOUT_MS = 100  # no feedback for this long: a module dropped out
+
+
+def module_names(model: RobotModel) -> list[str]:
+    """HEBI's module names in the model's joint order: leg3/shoulder -> L3_J2_shoulder."""
+    names = []
+    for joint in model.joint_names:
+        limb, _, short = joint.partition("/")
+        in_limb = [j for j in model.joint_names if j.startswith(f"{limb}/")]
+        names.append(f"L{limb.removeprefix('leg')}_J{in_limb.index(joint) + 1}_{short}")
+    return names
+
+
+def _hebi() -> Any:
+    import contextlib
+    import io
+
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):  # it prints a note about pynput on import
+            import hebi
+    except ImportError:
+        raise AdapterError(
+            "the hebi-daisy adapter needs hebi-py: pip install --no-deps hebi-py==2.16.1 pyyaml "
+            "(docs/hebi-daisy.md says why --no-deps)"
+        ) from None
+    return hebi
+
+
+class HebiDaisyAdapter:
+    """HardwareAdapter for a real Daisy (or, with `imitation`, HEBI's imitation group)."""
+
+    imitation = False
+
+    def __init__(
+        self,
+        sim: SimConfig | None = None,
+        robot: str = "daisy",
+        pose_source: Any = None,
+        lookup_timeout_s: float = 5.0,
+        soft_start_s: float = SOFT_START_S,
+        tilt_limit_rad: float = TILT_LIMIT_RAD,
+    ):
+        if robot != "daisy":
+            raise AdapterError(f"the hebi-daisy adapter drives a Daisy, not {robot!r}")
+        self.hebi = _hebi()
+        self.config = sim or SimConfig()
+        self.model = RobotModel(DesignSpace.for_robot(robot).original(), robot)
+        self.names = module_names(self.model)
+        self.soft_start_s, self.tilt_limit_rad = soft_start_s, tilt_limit_rad
+        self.group = self._imitation_group() if self.imitation else self._discover(lookup_timeout_s)
+        self.group.feedback_frequency = FEEDBACK_HZ
+        self.group.command_lifetime = COMMAND_LIFETIME_MS
+        self.pose_source = pose_source or (
+            NoPoseSource(height=self.model.standing_height()) if self.imitation else open_pose_source()
+        )
+        self.spec = AdapterSpec(
+            observation_names=self.model.observation_names,
+            action_names=tuple(f"{j}/target" for j in self.model.joint_names),
+            control_hz=self.config.control_hz,
+            episode_steps=self.config.episode_steps,
+            can_mount=False,
+            extra={
+                "pose_source": self.pose_source.name,
+                "modules": "HEBI imitation group" if self.imitation else FAMILY,
+                "simulated": self.imitation,
+            },
+        )
+        n = len(self.names)
+        self._command = self.hebi.GroupCommand(n)
+        self._feedback = self.hebi.GroupFeedback(n)
+        self._limit_efforts()
+        self.pose_source.start()
+        self._ready = False
+        self._targets = self.model.stand_pose.copy()
+        self._previous_pose: np.ndarray | None = None
+        self._start_yaw = 0.0
+        self.sent: list[np.ndarray] = []  # every position command of the last trial (the tests read it)
+
+    # discovery -----------------------------------------------------------------------------
+    def _imitation_group(self) -> Any:
+        return self.hebi.util.create_imitation_group(len(self.names))
+
+    def _discover(self, timeout_s: float) -> Any:
+        lookup = self.hebi.Lookup()
+        deadline = time.monotonic() + timeout_s
+        while True:
+            group = lookup.get_group_from_names([FAMILY], self.names)
+            if group is not None:
+                break
+            if time.monotonic() > deadline:
+                found = sorted(f"{e.family}/{e.name}" for e in lookup.entrylist)
+                raise AdapterError(
+                    f"no HEBI group of family {FAMILY} with modules {self.names[0]} ... {self.names[-1]} "
+                    f"answered within {timeout_s:g} s; found {', '.join(found) or 'no modules'} "
+                    "(check the network, the module names and the family)"
+                )
+            time.sleep(0.25)
+        if group.size != len(self.names):
+            raise AdapterError(f"the HEBI group has {group.size} modules: expected {len(self.names)}")
+        return group
+
+    def _limit_efforts(self) -> None:
+        """The position controller's gains and output limits of the robot description
+        (gains18.xml's kp and max_output), sent once."""
+        kp = np.array([j.actuator.position_kp for j in self.model.joints])
+        limits = self.model.effort_limits
+        self._command.position_kp = kp
+        self._command.position_max_output = limits
+        self._command.position_min_output = -limits
+        self.group.send_command(self._command)
+        self._command.clear()
+
+    # the trial loop ------------------------------------------------------------------------
+    def mount(self, design: Design) -> None:
+        """The design on the robot (as built): its joint limits and stand pose."""
+        self.model = RobotModel(design, self.model.robot)
+
+    def reset(self, seed: int) -> tuple[np.ndarray, dict[str, Any]]:
+        """A soft start to the stand pose (seed unused: a real start is what it is)."""
+        positions, _, _ = self._read()
+        start = np.where(np.isfinite(positions), positions, self.model.stand_pose)
+        n_ticks = max(1, int(self.soft_start_s * FEEDBACK_HZ))
+        self.sent = []
+        for tick in range(1, n_ticks + 1):
+            blend = 0.5 - 0.5 * math.cos(math.pi * tick / n_ticks)
+            self._send(start + blend * (self.model.stand_pose - start))
+            self._read()
+        self._targets = self.model.stand_pose.copy()
+        try:
+            pose = self.pose_source.pose()
+        except PoseLost as exc:
+            self._clear()
+            raise AdapterError(
+                f"pose source {self.pose_source.name} has no pose before the trial: {exc}"
+            ) from None
+        self._start_yaw = euler_from_quaternion(pose[3:])[2]
+        self._previous_pose = pose
+        self._ready = True
+        self._deadline = time.monotonic()
+        observation, info = self._observe(*self._read(), pose)
+        return observation, info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        if not self._ready:
+            raise AdapterError("hebi-daisy: step() before reset()")
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (self.spec.n_act,) or not np.all(np.isfinite(action)):
+            raise AdapterError(f"hebi-daisy: action must be {self.spec.n_act} finite numbers")
+        n_clipped = int(np.count_nonzero(np.abs(action) > 1.0))
+        commanded = np.clip(
+            self.model.action_to_positions(np.clip(action, -1, 1)),
+            self.model.lower_limits,
+            self.model.upper_limits,
+        )
+        max_step = self.model.max_speeds / self.spec.control_hz
+        self._targets = self._targets + np.clip(commanded - self._targets, -max_step, max_step)
+        # the period's end; a late policy restarts the clock rather than rushing the next steps
+        self._deadline = max(self._deadline + 1.0 / self.spec.control_hz, time.monotonic())
+        stop = None
+        reading = None
+        while reading is None or time.monotonic() < self._deadline:  # the period at feedback rate
+            self._send(self._targets)
+            reading = self._read()
+            if reading[0] is None:
+                stop = f"no feedback from the modules for {FEEDBACK_TIMEOUT_MS} ms (a module dropped out)"
+                break
+            time.sleep(max(0.0, min(1.0 / FEEDBACK_HZ, self._deadline - time.monotonic())))
+        try:
+            pose = self.pose_source.pose()
+        except PoseLost as exc:
+            pose, stop = self._previous_pose, stop or f"pose source {self.pose_source.name} lost: {exc}"
+        roll, pitch, _ = euler_from_quaternion(pose[3:])
+        if stop is None and max(abs(roll), abs(pitch)) > self.tilt_limit_rad:
+            stop = f"tilt {math.degrees(max(abs(roll), abs(pitch))):.0f} deg past the {math.degrees(self.tilt_limit_rad):.0f} deg limit"
+        if stop is not None:
+            self._clear()
+            self._ready = False
+        positions, velocities, efforts = (
+            reading
+            if reading[0] is not None
+            else (self._targets, np.zeros_like(self._targets), np.zeros_like(self._targets))
+        )
+        observation, info = self._observe(positions, velocities, efforts, pose)
+        info.update(n_clipped=n_clipped, stop=stop, commanded=self._targets.copy())
+        return observation, info
+
+    def _observe(
+        self, positions: Any, velocities: Any, efforts: Any, pose: np.ndarray
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        assert self._previous_pose is not None
+        linear = (
+            pose[:3] - self._previous_pose[:3]
+        ) * self.spec.control_hz  # world frame, per control period
+        self._previous_pose = pose
+        observation = build_observation(
+            self.model,
+            np.nan_to_num(positions),
+            np.nan_to_num(velocities),
+            pose,
+            linear,
+            np.zeros(3),
+            self._start_yaw,
+        )
+        return observation, {
+            "base_pose": pose.copy(),
+            "terminated": False,
+            "joint_torques": np.nan_to_num(efforts),
+            "n_clipped": 0,
+        }
+
+    # I/O -----------------------------------------------------------------------------------
+    def _send(self, positions: np.ndarray) -> None:
+        self._command.position = positions
+        self.group.send_command(self._command)
+        self.sent.append(positions.copy())
+
+    def _read(self) -> tuple[Any, Any, Any]:
+        feedback = self.group.get_next_feedback(timeout_ms=FEEDBACK_TIMEOUT_MS, reuse_fbk=self._feedback)
+        if feedback is None:
+            return None, None, None
+        return np.array(feedback.position), np.array(feedback.velocity), np.array(feedback.effort)
+
+    def _clear(self) -> None:
+        """Stop commanding: the modules hold nothing once the command lifetime runs out."""
+        self._command.clear()
+        self.group.send_command(self._command)
+
+    def close(self) -> None:
+        self._clear()
+        self.pose_source.close()
+
+
+class HebiDaisyImitation(HebiDaisyAdapter):
+    """The same loop against HEBI's imitation group: a dry run, no robot needed."""
+
+    imitation = True

@@ -1,0 +1,168 @@
+"""Where a real robot's body pose comes from (docs/hebi-daisy.md): plug-ins of the entry-point
+group `coadapt_lab.pose_sources`, chosen with COADAPT_POSE_SOURCE=NAME[:ARGUMENT].
+
+- `udp-json:HOST:PORT`: a motion-capture bridge (a lab script reading OptiTrack NatNet, Vicon or
+  VRPN) sends one UDP datagram per frame, a JSON object
+  `{"position": [x, y, z], "orientation": [qx, qy, qz, qw]}` in metres, z up, any fixed x-y.
+- `none`: no pose is measured (the start pose stands in): for a dry run against HEBI's imitation
+  group only, as no reward can be computed from it.
+
+A source whose newest pose is older than its timeout is lost: the adapter stops the trial.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import threading
+import time
+from importlib.metadata import entry_points
+from typing import Any, Protocol
+
+import numpy as np
+
+from coadapt_lab.errors import AdapterError
+
+GROUP = "coadapt_lab.pose_sources"
+ENV_VAR = "COADAPT_POSE_SOURCE"
+STANDING = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+
+
+class PoseLost(Exception):
+    """The source has no pose newer than its timeout."""
+
+
+class PoseSource(Protocol):
+    name: str
+
+    def start(self) -> None: ...
+
+    def pose(self) -> np.ndarray:
+        """(7,) x y z qx qy qz qw, the newest; raises PoseLost."""
+        ...
+
+    def close(self) -> None: ...
+
+
+class NoPoseSource:
+    """The start pose, always: for dry runs (nothing to measure against the imitation group)."""
+
+    name = "none"
+
+    def __init__(self, argument: str = "", height: float = 0.0):
+        self._pose = STANDING.copy()
+        self._pose[2] = height
+
+    def start(self) -> None:
+        pass
+
+    def pose(self) -> np.ndarray:
+        return self._pose.copy()
+
+    def close(self) -> None:
+        pass
+
+
+class UdpJsonPoseSource:
+    """Poses as JSON datagrams on a UDP port, read on a background thread."""
+
+    name = "udp-json"
+
+    def __init__(self, argument: str = "127.0.0.1:9870", timeout_s: float = 0.25):
+        host, _, port = argument.rpartition(":")
+        try:
+            self.address = (host or "127.0.0.1", int(port))
+        except ValueError:
+            raise AdapterError(f"{ENV_VAR}=udp-json:{argument}: expected udp-json:HOST:PORT") from None
+        self.timeout_s = timeout_s
+        self._latest: tuple[float, np.ndarray] | None = None
+        self._lock = threading.Lock()
+        self._socket: socket.socket | None = None
+        self._thread: threading.Thread | None = None
+        self.rejected = 0  # datagrams that were not a pose
+
+    def start(self) -> None:
+        self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._socket.bind(self.address)
+        except OSError as exc:
+            raise AdapterError(
+                f"pose source udp-json cannot listen on {self.address[0]}:{self.address[1]}: {exc.strerror}"
+            ) from None
+        self._socket.settimeout(0.05)
+        self._thread = threading.Thread(target=self._receive, name="pose-source", daemon=True)
+        self._thread.start()
+
+    def _receive(self) -> None:
+        while self._socket is not None:
+            try:
+                data = self._socket.recv(65536)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            pose = _parse_pose(data)
+            if pose is None:
+                self.rejected += 1
+                continue
+            with self._lock:
+                self._latest = (time.monotonic(), pose)
+
+    def pose(self) -> np.ndarray:
+        with self._lock:
+            latest = self._latest
+        if latest is None:
+            raise PoseLost(f"no pose received on udp {self.address[0]}:{self.address[1]}")
+        age = time.monotonic() - latest[0]
+        if age > self.timeout_s:
+            raise PoseLost(
+                f"the newest pose is {age * 1000:.0f} ms old (timeout {self.timeout_s * 1000:.0f} ms)"
+            )
+        return latest[1].copy()
+
+    def close(self) -> None:
+        sock, self._socket = self._socket, None
+        if sock is not None:
+            sock.close()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+
+
+def _parse_pose(data: bytes) -> np.ndarray | None:
+    """A datagram's pose, or None when it is not one (wrong shape, not finite, not a unit quaternion)."""
+    try:
+        message = json.loads(data)
+        pose = np.array([*message["position"], *message["orientation"]], dtype=float)
+    except (ValueError, KeyError, TypeError):
+        return None
+    if (
+        pose.shape != (7,)
+        or not np.all(np.isfinite(pose))
+        or not math.isclose(np.linalg.norm(pose[3:]), 1.0, abs_tol=1e-3)
+    ):
+        return None
+    return pose
+
+
+BUILT_IN = {"udp-json": UdpJsonPoseSource, "none": NoPoseSource}
+
+
+def open_pose_source(spec: str | None = None) -> Any:
+    """The source COADAPT_POSE_SOURCE (or `spec`) names, NAME[:ARGUMENT]; AdapterError if unknown."""
+    spec = spec if spec is not None else os.environ.get(ENV_VAR, "")
+    if not spec:
+        raise AdapterError(
+            f"no pose source: set {ENV_VAR} (udp-json:HOST:PORT for motion capture, see docs/hebi-daisy.md)"
+        )
+    name, _, argument = spec.partition(":")
+    found: dict[str, Any] = dict(BUILT_IN)
+    found.update({ep.name: ep for ep in entry_points(group=GROUP)})
+    if name not in found:
+        raise AdapterError(
+            f"{ENV_VAR}={spec}: unknown pose source {name!r}: expected one of {', '.join(sorted(found))}"
+        )
+    source = found[name]
+    cls = source if isinstance(source, type) else source.load()
+    return cls(argument) if argument else cls()

@@ -1,0 +1,177 @@
+"""The hebi-daisy adapter (issue 17) against HEBI's imitation group (hebi-py's offline stand-in
+for the modules: positions follow commands), with a fake motion-capture server on 127.0.0.1
+feeding poses over the udp-json protocol."""
+
+import json
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coadapt_lab.adapters.hebi_daisy import HebiDaisyAdapter, HebiDaisyImitation, module_names
+from coadapt_lab.adapters.pose_sources import UdpJsonPoseSource, open_pose_source
+from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
+from coadapt_lab.config import SimConfig
+from coadapt_lab.episode_file import write_episode_file
+from coadapt_lab.errors import AdapterError
+from coadapt_lab.ingest import import_files
+from coadapt_lab.project import start_design
+from coadapt_lab.rollout import run_episode
+from coadapt_lab.tasks import WalkForward
+
+pytest.importorskip("hebi")
+FAST = SimConfig(control_hz=100.0, episode_steps=12)  # a short, fast trial: the loop, not the gait
+
+
+def imitation(**options):
+    adapter = HebiDaisyImitation(sim=options.pop("sim", FAST), soft_start_s=0.05, **options)
+    adapter.mount(adapter.model.design)
+    return adapter
+
+
+class FakeMocap:
+    """A motion-capture bridge: sends `pose_at(t)` as JSON datagrams at 200 Hz until stopped
+    (or, returning None, sends nothing: a dropout)."""
+
+    def __init__(self, port, pose_at):
+        self.port, self.pose_at = port, pose_at
+        self.running = True
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        started = time.monotonic()
+        while self.running:
+            pose = self.pose_at(time.monotonic() - started)
+            if pose is not None:
+                message = {"position": list(pose[:3]), "orientation": list(pose[3:])}
+                sender.sendto(json.dumps(message).encode(), ("127.0.0.1", self.port))
+            time.sleep(0.005)
+        sender.close()
+
+    def stop(self):
+        self.running = False
+        self.thread.join()
+
+
+def free_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def upright(x=0.0):
+    return np.array([x, 0.0, 0.24, 0.0, 0.0, 0.0, 1.0])
+
+
+def test_the_observation_layout_and_module_names_are_the_simulations():
+    adapter = imitation()
+    try:
+        assert adapter.spec.observation_names == PyBulletSimAdapter(FAST).spec.observation_names
+        assert adapter.spec.action_names == PyBulletSimAdapter(FAST).spec.action_names
+        names = module_names(adapter.model)
+        assert names[:3] == ["L1_J1_base", "L1_J2_shoulder", "L1_J3_elbow"] and names[-1] == "L6_J3_elbow"
+    finally:
+        adapter.close()
+
+
+def test_a_full_trial_is_a_valid_episode_that_imports(project, tmp_path):
+    start_design(project, project.design_space.original().as_dict(), "initial")
+    port = free_port()
+    mocap = FakeMocap(port, lambda t: upright(0.1 * t))  # walks forward at 0.1 m/s
+    adapter = imitation(
+        sim=SimConfig(control_hz=20.0, episode_steps=20), pose_source=UdpJsonPoseSource(f"127.0.0.1:{port}")
+    )
+    try:
+        time.sleep(0.1)
+        rng = np.random.default_rng(0)
+        episode, interrupted = run_episode(
+            adapter, lambda obs: rng.uniform(-1, 1, 18), 0, WalkForward(), source="hebi-daisy"
+        )
+    finally:
+        adapter.close()
+        mocap.stop()
+    assert not interrupted and episode.n_steps == 20 and episode.truncated
+    assert episode.base_poses[-1, 0] > episode.base_poses[0, 0] + 0.05  # the mocap's motion, measured
+    path = tmp_path / "bench-trial.npz"
+    metadata = {"robot": "daisy", "design_id": 1, "adapter": "hebi-daisy", "pose_source": "udp-json"}
+    write_episode_file(path, episode, metadata, 20.0, with_rewards=False)
+    report = import_files(project, [path], train=False)
+    assert report.rejected == [] and len(report.imported) == 1  # the importer's rules hold
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.lists(st.lists(st.floats(-3, 3), min_size=18, max_size=18), min_size=1, max_size=6))
+def test_commands_never_leave_the_limits_nor_outrun_the_joints(actions):
+    adapter = imitation()
+    try:
+        adapter.reset(0)
+        soft_start = len(adapter.sent)
+        for action in actions:
+            adapter.step(np.array(action))
+        sent = np.array(adapter.sent)
+    finally:
+        adapter.close()
+    model = adapter.model
+    assert np.all(sent >= model.lower_limits - 1e-9) and np.all(sent <= model.upper_limits + 1e-9)
+    changes = np.abs(np.diff(sent[soft_start - 1 :], axis=0))
+    assert np.all(changes <= model.max_speeds / FAST.control_hz + 1e-9)
+
+
+@pytest.mark.parametrize(
+    "pose_at, reason",
+    [
+        (
+            lambda t: upright() if t < 0.15 else np.array([0, 0, 0.2, 0.0, np.sin(0.45), 0.0, np.cos(0.45)]),
+            "tilt 52 deg",
+        ),
+        (lambda t: upright() if t < 0.15 else None, "pose source udp-json lost"),
+    ],
+    ids=["tilt", "mocap dropout"],
+)
+def test_a_safety_stop_ends_the_trial_with_its_reason_and_clears_the_commands(pose_at, reason):
+    port = free_port()
+    mocap = FakeMocap(port, pose_at)
+    adapter = imitation(
+        sim=SimConfig(control_hz=20.0, episode_steps=40), pose_source=UdpJsonPoseSource(f"127.0.0.1:{port}")
+    )
+    try:
+        time.sleep(0.1)
+        episode, interrupted = run_episode(
+            adapter, lambda obs: np.zeros(18), 0, WalkForward(), source="hebi-daisy"
+        )
+        assert interrupted and episode.truncated and 0 < episode.n_steps < 40
+        assert episode.metadata["stop_reason"].startswith(reason), episode.metadata["stop_reason"]
+        with pytest.raises(AdapterError, match="before reset"):
+            adapter.step(np.zeros(18))  # stopped: nothing more is commanded until a new reset
+    finally:
+        adapter.close()
+        mocap.stop()
+
+
+def test_discovery_without_modules_and_a_wrong_sized_group_are_one_line_each(monkeypatch):
+    with pytest.raises(AdapterError, match="no HEBI group of family Daisy .* found no modules"):
+        HebiDaisyAdapter(lookup_timeout_s=0.3, pose_source=UdpJsonPoseSource(f"127.0.0.1:{free_port()}"))
+    import hebi
+
+    monkeypatch.setattr(
+        hebi.Lookup,
+        "get_group_from_names",
+        lambda self, families, names: hebi.util.create_imitation_group(12),
+    )
+    with pytest.raises(AdapterError, match="has 12 modules: expected 18"):
+        HebiDaisyAdapter(lookup_timeout_s=0.3, pose_source=UdpJsonPoseSource(f"127.0.0.1:{free_port()}"))
+
+
+def test_pose_sources_are_named_in_one_line(monkeypatch):
+    monkeypatch.delenv("COADAPT_POSE_SOURCE", raising=False)
+    with pytest.raises(AdapterError, match="no pose source: set COADAPT_POSE_SOURCE"):
+        open_pose_source()
+    with pytest.raises(AdapterError, match="unknown pose source 'vicon'"):
+        open_pose_source("vicon:1.2.3.4")
+    assert open_pose_source("udp-json:127.0.0.1:9999").address == ("127.0.0.1", 9999)
