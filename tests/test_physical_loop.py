@@ -307,8 +307,11 @@ def test_training_on_an_imported_file_reports_its_updates_as_they_go(lab, tmp_pa
     root, episode = lab
     heard = []
     with open_project(root) as project:
+        # trained on at once (a design's first episodes otherwise only collect, with no updates)
+        project = configure(project, schedule__population_policy_episodes=0)
         report = import_files(project, [_write(tmp_path / "t.npz", episode)], train=True,
                               training=lambda done, total: heard.append((done, total)))  # fmt: skip
+        project.close()
     assert report.trained_rounds == 1
     total = 3  # the individual updates of one round (the population does not train on design 1)
     assert heard and heard[-1] == (total, total) and all(done <= total for done, _ in heard)

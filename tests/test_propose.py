@@ -78,6 +78,10 @@ def synthetic_history(project, n_manual=24, seed=0):
 def learning_project(project):
     return configure(
         project,
+        # the same arithmetic on every machine: sac.compile = auto and matmul_precision = auto
+        # choose by what this CPU does fast, and the critic these tests search must not depend on it
+        sac__compile="off",
+        sac__matmul_precision="float32",
         sac__hidden_size=64,
         sac__batch_size=128,
         sac__lr=1e-3,
@@ -219,10 +223,24 @@ def test_fixed_parameters_stay_fixed_and_the_rest_are_optimised(trained):
     )
     assert proposal.row.params["front_upper"] == 0.2
     assert all(proposal.row.params[name] == value for name, value in HELD.items())
-    others = free_part(trained.design_space, trained.design_space.from_mapping(proposal.row.params).vector)[
-        1:
-    ]
-    assert np.linalg.norm(others - TARGET[1:]) < 0.8
+    # the search over the free parameters, judged on the critic it searched: the proposal beats
+    # 500 random designs that hold the same values (how near the critic's best lies to the true
+    # one along front_upper = 0.2, far from the data's best, varied between machines)
+    from coadapt_lab.learn.learner import Learner
+    from coadapt_lab.propose.objective import QObjective
+
+    space = trained.design_space
+    learner = Learner.open(trained)
+    objective = QObjective(learner.agent.population, learner.replay.start_states()[0], space.to_unit)
+    fixed = {**HELD, "front_upper": 0.2}
+    randoms = np.array(
+        [
+            space.from_mapping(fixed, base=space.validate(v)).vector
+            for v in space.sample(np.random.default_rng(2), 500)
+        ]
+    )
+    chosen = space.from_mapping(proposal.row.params).vector
+    assert objective(chosen[None])[0] > np.percentile(objective(randoms), 99)
 
 
 def test_proposals_are_snapped_to_allowed_values_and_the_length_resolution(trained):

@@ -64,21 +64,14 @@ class CoadaptationAgent:
 
     # training ----------------------------------------------------------------------------
     def train(
-        self,
-        replay: ReplayData,
-        n_individual: int,
-        n_population: int,
-        progress: Progress | None = None,
-        visible: int | None = None,
+        self, replay: ReplayData, n_individual: int, n_population: int, progress: Progress | None = None
     ) -> dict[str, float]:
         """Run the individual then the population updates; returns the last losses of each.
-        Batches come from the first `visible` transitions (all by default): a round trains on
-        what had been stored by its episode, however late it runs. `progress` hears (updates
-        done, updates) every PROGRESS_EVERY updates."""
+        `progress` hears (updates done, updates) every PROGRESS_EVERY updates."""
         assert self.design_id is not None, "activate_design() first"
         sched, batch_size = self.schedule, self.sac_config.batch_size
-        pop_start, pop_end = replay.population_indices(sched.population_buffer_capacity, visible)
-        ind = replay.individual_indices(self.design_id, sched.individual_buffer_capacity, visible)
+        pop_start, pop_end = replay.population_indices(sched.population_buffer_capacity)
+        ind = replay.individual_indices(self.design_id, sched.individual_buffer_capacity)
         metrics: dict[str, float] = {}
         if len(ind) and pop_end > pop_start:
             n_from_pop = int(round(sched.population_batch_fraction * batch_size))

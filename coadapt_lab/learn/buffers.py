@@ -95,13 +95,12 @@ class ReplayData:
         ids, rows = self._design_table
         return rows[np.searchsorted(ids, design_ids)]
 
-    def population_indices(self, capacity: int, visible: int | None = None) -> tuple[int, int]:
-        """[start, end) of the newest `capacity` of the first `visible` transitions (all by default)."""
-        end = self.n_transitions if visible is None else visible
-        return max(0, end - capacity), end
+    def population_indices(self, capacity: int) -> tuple[int, int]:
+        """[start, end) of the newest `capacity` transitions."""
+        return max(0, self.n_transitions - capacity), self.n_transitions
 
-    def individual_indices(self, design_id: int, capacity: int, visible: int | None = None) -> np.ndarray:
-        found = np.flatnonzero(self.design_of.view[:visible] == design_id)
+    def individual_indices(self, design_id: int, capacity: int) -> np.ndarray:
+        found = np.flatnonzero(self.design_of.view == design_id)
         return found[-capacity:]
 
     def batch(self, indices: np.ndarray) -> Batch:

@@ -3,8 +3,9 @@
 Each stored training episode gets one training round (the schedule's individual and population
 updates) followed by a checkpoint. A checkpoint records the last episode it trained on, so on
 open any episode stored after it (a kill during training, an import with --no-train) is trained
-on in order, each round on the data stored by its episode: resuming gives the same networks as
-never stopping.
+on in order. A round trains on every episode stored when it runs, so a kill mid-import resumes to
+the networks of never stopping, while rounds caught up after an import with --no-train also see
+the episodes stored after their own.
 """
 
 from __future__ import annotations
@@ -39,7 +40,6 @@ class Learner:
         self.skipped_rounds: list[int] = []  # episodes whose training was undone (non-finite values)
         self.episode_design: dict[int, int] = {}  # training episode id -> design id, in id order
         self.episode_rank: dict[int, int] = {}  # training episode id -> its place on its design (0, 1, ...)
-        self.transitions_by: dict[int, int] = {}  # training episode id -> transitions up to and with it
         self._n_on_design: dict[int, int] = {}  # design id -> training episodes so far
         for row in project.store.designs():
             self.replay.set_design(row.id, self._scaled(row.effective_params))
@@ -81,7 +81,6 @@ class Learner:
             )
         )
         self.episode_design[episode_id] = design_id
-        self.transitions_by[episode_id] = self.replay.n_transitions
         self.episode_rank[episode_id] = self._n_on_design.get(design_id, 0)
         self._n_on_design[design_id] = self.episode_rank[episode_id] + 1
 
@@ -93,9 +92,9 @@ class Learner:
         return self._n_on_design.get(design_id, 0) < self.schedule.population_policy_episodes
 
     # training ----------------------------------------------------------------------------
-    def _population_trains(self, design_id: int, episode_id: int) -> bool:
-        """Population networks train once enough designs came before this one's episode."""
-        earlier = {d for e, d in self.episode_design.items() if d != design_id and e < episode_id}
+    def _population_trains(self, design_id: int) -> bool:
+        """Population networks train once enough designs came before this one."""
+        earlier = {d for d in self.episode_design.values() if d != design_id}
         return len(earlier) >= self.schedule.population_training_after_designs
 
     def _collects_only(self, episode_id: int) -> bool:
@@ -116,13 +115,9 @@ class Learner:
             n_ind = n_pop = 0
         else:
             n_ind = self.schedule.individual_updates_per_episode
-            n_pop = (
-                self.schedule.population_updates_per_episode
-                if self._population_trains(design_id, episode_id)
-                else 0
-            )
+            n_pop = self.schedule.population_updates_per_episode if self._population_trains(design_id) else 0
         before = copy.deepcopy(self.agent.state_dict())
-        metrics = self.agent.train(self.replay, n_ind, n_pop, updates, self.transitions_by[episode_id])
+        metrics = self.agent.train(self.replay, n_ind, n_pop, updates)
         if not self.agent.is_finite():  # never let one bad episode poison the networks
             self.agent.load_state_dict(before)
             self.skipped_rounds.append(episode_id)
