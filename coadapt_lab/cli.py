@@ -50,6 +50,7 @@ JsonOption = Annotated[bool, typer.Option("--json", help="Print a JSON object on
 WaitOption = Annotated[
     bool, typer.Option("--wait", help="Wait for another writer's lock instead of failing.")
 ]
+ReasonOption = Annotated[str, typer.Option(help="Why, for the lab notebook.")]
 ParamOption = Annotated[Optional[list[str]], typer.Option("--param", help="NAME=VALUE in SI units (m, rad).")]
 
 
@@ -297,7 +298,7 @@ def design_abandon(
     infeasible: Annotated[
         bool, typer.Option("--infeasible", help="It cannot be built or cannot stand: never propose near it.")
     ] = False,
-    reason: Annotated[str, typer.Option(help="Why, for the lab notebook.")] = "",
+    reason: ReasonOption = "",
     project: ProjectOption = None,
     wait: WaitOption = False,
 ) -> None:
@@ -829,7 +830,7 @@ def episode_list(
 @episode_app.command("quarantine")
 def episode_quarantine(
     episode_id: Annotated[int, typer.Argument(help="Episode id (7 for episode-0007).")],
-    reason: Annotated[str, typer.Option(help="Why, for the lab notebook.")] = "",
+    reason: ReasonOption = "",
     keep_networks: KeepNetworksOption = False,
     project: ProjectOption = None,
     wait: WaitOption = False,
@@ -866,7 +867,7 @@ def episode_remove(
     yes: Annotated[
         bool, typer.Option("--yes", help="Confirm: the episode's data is deleted for good.")
     ] = False,
-    reason: Annotated[str, typer.Option(help="Why, for the lab notebook.")] = "",
+    reason: ReasonOption = "",
     keep_networks: KeepNetworksOption = False,
     project: ProjectOption = None,
     wait: WaitOption = False,

@@ -129,9 +129,7 @@ def episode_blueprint(names: RobotNames) -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="expanded", timeline="time"),
+        *_panels("time"),
     )
 
 
@@ -157,9 +155,7 @@ def proposals_blueprint(space: DesignSpace) -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="expanded", timeline="design"),
+        *_panels("design"),
     )
 
 
@@ -174,7 +170,14 @@ def comparison_blueprint(labels: list[str]) -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
+        *_panels("time"),
+    )
+
+
+def _panels(timeline: str) -> list[rrb.BlueprintPart]:
+    """The side panels closed, the time panel open on `timeline`: the layout gets the window."""
+    return [
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="expanded", timeline="time"),
-    )
+        rrb.TimePanel(state="expanded", timeline=timeline),
+    ]
