@@ -16,13 +16,15 @@ a lost pose, a module that stops answering or a tilt past the limit stops the tr
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any
 
 import numpy as np
 
 from coadapt_lab.adapters.base import AdapterSpec
-from coadapt_lab.adapters.pose_sources import NoPoseSource, PoseLost, open_pose_source
+from coadapt_lab.adapters.leg_odometry import LegOdometryPoseSource
+from coadapt_lab.adapters.pose_sources import ENV_VAR, PoseLost, open_pose_source
 from coadapt_lab.config import SimConfig
 from coadapt_lab.designs import Design, DesignSpace
 from coadapt_lab.errors import AdapterError
@@ -86,8 +88,11 @@ class HebiDaisyAdapter:
         self.group = self._imitation_group() if self.imitation else self._discover(lookup_timeout_s)
         self.group.feedback_frequency = FEEDBACK_HZ
         self.group.command_lifetime = COMMAND_LIFETIME_MS
+        # the imitation group's modules have no IMU: its default is leg odometry on a level body
         self.pose_source = pose_source or (
-            NoPoseSource(height=self.model.standing_height()) if self.imitation else open_pose_source()
+            LegOdometryPoseSource("level")
+            if self.imitation and not os.environ.get(ENV_VAR)
+            else open_pose_source()
         )
         self.spec = AdapterSpec(
             observation_names=self.model.observation_names,
@@ -153,7 +158,7 @@ class HebiDaisyAdapter:
 
     def reset(self, seed: int) -> tuple[np.ndarray, dict[str, Any]]:
         """A soft start to the stand pose (seed unused: a real start is what it is)."""
-        positions, _, _ = self._read()
+        positions = self._reading_before_trial()[0]
         start = np.where(np.isfinite(positions), positions, self.model.stand_pose)
         n_ticks = max(1, int(self.soft_start_s * FEEDBACK_HZ))
         self.sent = []
@@ -162,6 +167,8 @@ class HebiDaisyAdapter:
             self._send(start + blend * (self.model.stand_pose - start))
             self._read()
         self._targets = self.model.stand_pose.copy()
+        self.pose_source.begin_trial(self.model)
+        reading = self._reading_before_trial()
         try:
             pose = self.pose_source.pose()
         except PoseLost as exc:
@@ -173,8 +180,7 @@ class HebiDaisyAdapter:
         self._previous_pose = pose
         self._ready = True
         self._deadline = time.monotonic()
-        observation, info = self._observe(*self._read(), pose)
-        return observation, info
+        return self._observe(*reading, pose)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         if not self._ready:
@@ -254,7 +260,18 @@ class HebiDaisyAdapter:
         feedback = self.group.get_next_feedback(timeout_ms=FEEDBACK_TIMEOUT_MS, reuse_fbk=self._feedback)
         if feedback is None:
             return None, None, None
-        return np.array(feedback.position), np.array(feedback.velocity), np.array(feedback.effort)
+        positions, efforts = np.array(feedback.position), np.array(feedback.effort)
+        self.pose_source.feed(np.nan_to_num(positions), efforts, np.array(feedback.orientation))
+        return positions, np.array(feedback.velocity), efforts
+
+    def _reading_before_trial(self) -> tuple[Any, Any, Any]:
+        reading = self._read()
+        if reading[0] is None:
+            self._clear()
+            raise AdapterError(
+                f"no feedback from the modules for {FEEDBACK_TIMEOUT_MS} ms before the trial (check power and network)"
+            )
+        return reading
 
     def _clear(self) -> None:
         """Stop commanding: the modules hold nothing once the command lifetime runs out."""

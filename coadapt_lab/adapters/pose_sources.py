@@ -4,14 +4,16 @@ group `coadapt_lab.pose_sources`, chosen with COADAPT_POSE_SOURCE=NAME[:ARGUMENT
 - `udp-json:HOST:PORT`: a motion-capture bridge (a lab script reading OptiTrack NatNet, Vicon or
   VRPN) sends one UDP datagram per frame, a JSON object
   `{"position": [x, y, z], "orientation": [qx, qy, qz, qw]}` in metres, z up, any fixed x-y.
-- `none`: no pose is measured (the start pose stands in): for a dry run against HEBI's imitation
-  group only, as no reward can be computed from it.
+- `leg-odometry`: no motion capture: the pose from the stance legs' kinematics and the base
+  modules' IMUs (adapters/leg_odometry.py); it drifts with every slip. `leg-odometry:level` takes
+  the body as level (no IMU: HEBI's imitation group, whose default source it is).
 
 A source whose newest pose is older than its timeout is lost: the adapter stops the trial.
 """
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import os
@@ -19,7 +21,7 @@ import socket
 import threading
 import time
 from importlib.metadata import entry_points
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -27,45 +29,39 @@ from coadapt_lab.errors import AdapterError
 
 GROUP = "coadapt_lab.pose_sources"
 ENV_VAR = "COADAPT_POSE_SOURCE"
-STANDING = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 
 
 class PoseLost(Exception):
     """The source has no pose newer than its timeout."""
 
 
-class PoseSource(Protocol):
-    name: str
+class PoseSource:
+    """What a plug-in provides: `pose()`, and `start`/`close` where it holds a resource (a socket).
+    A source that measures from the modules' own feedback (leg odometry) also hears, from the
+    adapter, `begin_trial` (the robot model, at the start of each trial) and `feed` (every
+    feedback reading, at 200 Hz); the others ignore them."""
 
-    def start(self) -> None: ...
-
-    def pose(self) -> np.ndarray:
-        """(7,) x y z qx qy qz qw, the newest; raises PoseLost."""
-        ...
-
-    def close(self) -> None: ...
-
-
-class NoPoseSource:
-    """The start pose, always: for dry runs (nothing to measure against the imitation group)."""
-
-    name = "none"
-
-    def __init__(self, argument: str = "", height: float = 0.0):
-        self._pose = STANDING.copy()
-        self._pose[2] = height
+    name = ""
 
     def start(self) -> None:
         pass
 
+    def begin_trial(self, model: Any) -> None:
+        pass
+
+    def feed(self, positions: np.ndarray, efforts: np.ndarray, orientations: np.ndarray | None) -> None:
+        """positions: (n,) rad and efforts (n,) N m in the model's joint order; orientations:
+        (n, 4) w x y z per module as HEBI reports them (NaN where a module has no IMU), or None."""
+
     def pose(self) -> np.ndarray:
-        return self._pose.copy()
+        """(7,) x y z qx qy qz qw, the newest; raises PoseLost."""
+        raise NotImplementedError
 
     def close(self) -> None:
         pass
 
 
-class UdpJsonPoseSource:
+class UdpJsonPoseSource(PoseSource):
     """Poses as JSON datagrams on a UDP port, read on a background thread."""
 
     name = "udp-json"
@@ -146,7 +142,11 @@ def _parse_pose(data: bytes) -> np.ndarray | None:
     return pose
 
 
-BUILT_IN = {"udp-json": UdpJsonPoseSource, "none": NoPoseSource}
+# also found in a checkout that is not installed (the entry points name the same classes)
+BUILT_IN = {
+    "udp-json": "coadapt_lab.adapters.pose_sources:UdpJsonPoseSource",
+    "leg-odometry": "coadapt_lab.adapters.leg_odometry:LegOdometryPoseSource",
+}
 
 
 def open_pose_source(spec: str | None = None) -> Any:
@@ -154,7 +154,7 @@ def open_pose_source(spec: str | None = None) -> Any:
     spec = spec if spec is not None else os.environ.get(ENV_VAR, "")
     if not spec:
         raise AdapterError(
-            f"no pose source: set {ENV_VAR} (udp-json:HOST:PORT for motion capture, see docs/hebi-daisy.md)"
+            f"no pose source: set {ENV_VAR} (udp-json:HOST:PORT for motion capture, leg-odometry without it; docs/hebi-daisy.md)"
         )
     name, _, argument = spec.partition(":")
     found: dict[str, Any] = dict(BUILT_IN)
@@ -164,5 +164,9 @@ def open_pose_source(spec: str | None = None) -> Any:
             f"{ENV_VAR}={spec}: unknown pose source {name!r}: expected one of {', '.join(sorted(found))}"
         )
     source = found[name]
-    cls = source if isinstance(source, type) else source.load()
+    if isinstance(source, str):
+        module, _, attr = source.partition(":")
+        cls = getattr(importlib.import_module(module), attr)
+    else:
+        cls = source.load()
     return cls(argument) if argument else cls()
