@@ -37,6 +37,12 @@ episode_app = typer.Typer(
     no_args_is_help=True,
 )
 app.add_typer(episode_app, name="episode")
+study_app = typer.Typer(
+    help="Simulated studies: strategies x seeds of co-adaptation in parallel on Ray, and the "
+    "paper's comparison figures.",
+    no_args_is_help=True,
+)
+app.add_typer(study_app, name="study")
 
 # piped or logged output is never cut to 80 columns (a table keeps every column whole)
 out = Console(highlight=False, width=None if sys.stdout.isatty() else 10_000)
@@ -47,6 +53,12 @@ ProjectOption = Annotated[
     typer.Option("--project", "-p", help="Project directory (else $COADAPT_PROJECT, else search upwards)."),
 ]
 JsonOption = Annotated[bool, typer.Option("--json", help="Print a JSON object on stdout.")]
+AddressOption = Annotated[
+    Optional[str],
+    typer.Option(
+        help="Ray cluster to join, HOST:PORT or ray://HOST:PORT [default: $RAY_ADDRESS, else a local Ray]."
+    ),
+]
 WaitOption = Annotated[
     bool, typer.Option("--wait", help="Wait for another writer's lock instead of failing.")
 ]
@@ -112,7 +124,7 @@ def init(
         str, typer.Option(help="Robot description: hardware/NAME or $COADAPT_LAB_ROBOTS/NAME.")
     ] = "daisy",
     seed: Annotated[int, typer.Option(min=0, help="Project seed: every random choice derives from it.")] = 0,
-    preset: Annotated[str, typer.Option(help="paper (the paper's budgets) or quick.")] = "paper",
+    preset: Annotated[str, typer.Option(help="paper (the paper's budgets), quick or study (a simulated study's member).")] = "paper",
     as_json: JsonOption = False,
 ) -> None:
     """Create a project: coadapt.toml, coadapt.db, networks/, parts/, recordings/."""
@@ -433,6 +445,14 @@ def next_design(
         Optional[str],
         typer.Option(help="Simulation adapter for --strategy sim [default: the robot's simulation]."),
     ] = None,
+    workers: Annotated[
+        Optional[int],
+        typer.Option(
+            min=0,
+            help="Ray actors for --strategy sim's rollouts (0: serial) [default: every core where the rollouts repay Ray's start].",
+        ),
+    ] = None,
+    address: AddressOption = None,
     no_record: Annotated[bool, typer.Option("--no-record", help="Do not update proposals.rrd.")] = False,
     project: ProjectOption = None,
     wait: WaitOption = False,
@@ -453,6 +473,8 @@ def next_design(
             replace=replace,
             force=force,
             adapter=adapter,
+            workers=workers,
+            address=address,
         )
         with progress_bar("searching designs", as_json) as update:
             proposal = propose_next(opened, options, update)
@@ -584,6 +606,16 @@ def ingest_episodes(
             help="Take files at another control rate as they are, and design vectors beyond the as-built tolerance.",
         ),
     ] = False,
+    dry_run: Annotated[
+        bool,
+        typer.Option(
+            "--dry-run",
+            help="Run the whole trial loop on the adapter's stand-in (HEBI's imitation group for hebi-daisy); store nothing.",
+        ),
+    ] = False,
+    yes: Annotated[
+        bool, typer.Option("--yes", help="The pre-trial checklist of a real robot is confirmed.")
+    ] = False,
     project: ProjectOption = None,
     wait: WaitOption = False,
     as_json: JsonOption = False,
@@ -593,13 +625,21 @@ def ingest_episodes(
         raise typer.BadParameter("give episode FILES or --adapter NAME (not both)")
     if (resample or force) and not files:
         raise typer.BadParameter("--resample and --force are for episode FILES")
+    if (dry_run or yes) and not adapter:
+        raise typer.BadParameter("--dry-run and --yes are for trials on an --adapter")
+    if dry_run:
+        from coadapt_lab.project import open_project
+
+        with open_project(project) as opened:
+            _dry_run(opened, adapter, episodes, as_json)  # type: ignore[arg-type]
+        return
     with writing(project, wait) as opened:
         if files:
             _import_files(
                 opened, files, not no_train, no_record, as_json, "resample" if resample else "check", force
             )
         else:
-            _run_trials(opened, adapter, episodes, not no_train, no_record, as_json)  # type: ignore[arg-type]
+            _run_trials(opened, adapter, episodes, not no_train, no_record, as_json, yes)  # type: ignore[arg-type]
 
 
 def _import_files(
@@ -641,23 +681,79 @@ def episode_line(entry: dict[str, Any]) -> str:
     )
 
 
-def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: bool, as_json: bool) -> None:
+def _dry_run(opened: Any, adapter_name: str, n: int, as_json: bool) -> None:
+    from coadapt_lab.adapters.registry import adapter_class, open_adapter
+    from coadapt_lab.ingest import dry_run_trials
+
+    stand_in = getattr(adapter_class(adapter_name), "dry_run_adapter", adapter_name)
+    adapter = open_adapter(stand_in, opened.config.project.robot, opened.config.sim)
+    if not as_json:
+        err.print(f"dry run of {adapter_name} on {stand_in}: nothing is stored or trained", markup=False)
+
+    def show(result: dict[str, Any]) -> None:
+        if as_json:
+            return
+        if not result["steps"]:
+            err.print(f"trial {result['trial']}: no step taken ({result['stop_reason']})", markup=False)
+            return
+        stop = f", stopped: {result['stop_reason']}" if result["stop_reason"] else ""
+        err.print(
+            f"trial {result['trial']}: {result['steps']} steps, return {result['episode_return']:.2f}, "
+            f"forward {result['forward_m']:.2f} m ({result['policy']} policy){stop}; a valid episode file",
+            markup=False,
+        )
+
+    try:
+        results = dry_run_trials(opened, adapter, stand_in, n, progress=show)
+    finally:
+        adapter.close()
+    if as_json:
+        print_json({"adapter": stand_in, "stored": False, "trials": results})
+    else:
+        out.print(f"dry run: {len(results)} trial{'s' * (len(results) != 1)} on {stand_in}, nothing stored")
+
+
+def _confirm_checklist(opened: Any, adapter: Any, adapter_name: str, yes: bool) -> None:
+    """Before a design's first trial on a real robot: the checklist, confirmed once."""
+    from coadapt_lab.checklist import checklist, confirmed, is_real_robot, record_confirmation
+
+    row = opened.store.current_design()
+    if row is None or not is_real_robot(adapter) or confirmed(opened, row, adapter_name):
+        return
+    if not yes and not sys.stdin.isatty():
+        raise LabError(
+            f"the pre-trial checklist of {row.label} is not confirmed: run at a terminal to answer it, "
+            "or add --yes once every item holds (docs/hebi-daisy.md)"
+        )
+    err.print(f"Before the first trial of {row.label} on {adapter_name}, check that", markup=False)
+    for item in checklist(opened, row, adapter):
+        err.print(f"  [ ] {item}", markup=False, soft_wrap=True)
+    if not yes:
+        if not typer.confirm("Does every item hold?", err=True):
+            raise LabError(f"the pre-trial checklist of {row.label} was not confirmed: no trial was run")
+    record_confirmation(opened, row, adapter_name)
+
+
+def _run_trials(
+    opened: Any, adapter_name: str, n: int, train: bool, no_record: bool, as_json: bool, yes: bool
+) -> None:
     from coadapt_lab.adapters.registry import open_adapter
     from coadapt_lab.ingest import run_trials
     from coadapt_lab.recording import episode_recorder, refresh_proposals
 
     adapter = open_adapter(adapter_name, opened.config.project.robot, opened.config.sim)
-    with progress_bar(f"trials on {adapter_name}", as_json) as update:
-        done = [0]
+    try:
+        _confirm_checklist(opened, adapter, adapter_name, yes)
+        with progress_bar(f"trials on {adapter_name}", as_json) as update:
+            done = [0]
 
-        def show(entry: dict[str, Any]) -> None:
-            if entry["purpose"] == "train":
-                done[0] += 1
-                update(done[0], n)
-            if not as_json:
-                err.print(episode_line(entry), markup=False)
+            def show(entry: dict[str, Any]) -> None:
+                if entry["purpose"] == "train":
+                    done[0] += 1
+                    update(done[0], n)
+                if not as_json:
+                    err.print(episode_line(entry), markup=False)
 
-        try:
             report = run_trials(
                 opened,
                 adapter,
@@ -667,8 +763,8 @@ def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: 
                 on_stored=episode_recorder(opened, not no_record),
                 progress=show,
             )
-        finally:
-            adapter.close()
+    finally:
+        adapter.close()
     refresh_proposals(opened, not no_record)
     if as_json:
         print_json({"episodes": report.episodes, "interrupted": report.interrupted is not None})
@@ -678,6 +774,8 @@ def _run_trials(opened: Any, adapter_name: str, n: int, train: bool, no_record: 
             f"{len(trained)} training episodes stored"
             + (f", best training return {max(e['return'] for e in trained):.2f}" if trained else "")
         )
+    for repeat in report.repeats:
+        err.print(f"note: {repeat}", markup=False)
     if report.interrupted:
         err.print(f"interrupted: {report.interrupted}; run the same command to continue", markup=False)
         raise typer.Exit(130)
@@ -1026,6 +1124,110 @@ def adapters(as_json: JsonOption = False) -> None:
     for name, target in found.items():
         table.add_row(name, target)
     out.print(table)
+
+
+# studies -----------------------------------------------------------------------------------
+StudyDir = Annotated[Path, typer.Argument(help="Study folder.")]
+
+
+@study_app.command("init")
+def study_init(
+    directory: Annotated[Path, typer.Argument(help="New study folder.")],
+    robot: Annotated[str, typer.Option(help="Robot description (as for init).")] = "daisy",
+    strategies: Annotated[str, typer.Option(help="Comma-separated: q, sim, random.")] = "q,sim,random",
+    seeds: Annotated[str, typer.Option(help="Comma-separated project seeds.")] = "0,1",
+    preset: Annotated[str, typer.Option(help="Every member's preset: study, quick or paper.")] = "study",
+    designs: Annotated[int, typer.Option(min=1, help="Designs each member runs to.")] = 6,
+    set_: Annotated[
+        Optional[list[str]],
+        typer.Option("--set", help="SECTION.KEY=VALUE in every member's coadapt.toml (repeatable)."),
+    ] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Create a study folder: one ordinary project per strategy and seed (DIR/q-seed0/, ...)."""
+    from coadapt_lab.study import init_study, parse_list
+
+    study = init_study(
+        directory,
+        robot,
+        parse_list(strategies, "strategies"),
+        parse_list(seeds, "seeds", int),
+        preset,
+        designs,
+        parse_params(set_),
+    )
+    if as_json:
+        print_json({"study": str(study.root), "members": [m.name for m in study.members]})
+        return
+    out.print(
+        f"Initialised study {study.root}: {len(study.members)} members ({', '.join(m.name for m in study.members)})"
+    )
+    err.print(f"Next: coadapt-lab study run {study.root}")
+
+
+@study_app.command("run")
+def study_run(
+    directory: StudyDir,
+    address: AddressOption = None,
+    cpus_per_member: Annotated[int, typer.Option(min=1, help="CPUs (and torch threads) per member.")] = 1,
+    record: Annotated[bool, typer.Option("--record", help="Write the members' rerun recordings.")] = False,
+) -> None:
+    """Run every unfinished member to the study's designs, in parallel on Ray; run it again to
+    continue after a stop (each member continues where its project stands)."""
+    from coadapt_lab.study import open_study
+    from coadapt_lab.study_runner import run_study
+
+    study = open_study(directory)
+    report = run_study(study, address, cpus_per_member, record, say=lambda m: err.print(m, markup=False))
+    out.print(
+        f"{len(report.finished) + len(report.already_done)} of {len(study.members)} members done, "
+        f"{len(report.failed)} failed"
+    )
+    if report.failed:
+        for name, message in report.failed:
+            err.print(f"error: {name}: {message}", markup=False, soft_wrap=True)
+        raise typer.Exit(1)
+
+
+@study_app.command("status")
+def study_status(directory: StudyDir, as_json: JsonOption = False) -> None:
+    """Each member's state (done, running, failed, stopped, waiting), designs and episodes."""
+    from coadapt_lab.study import member_status, open_study
+
+    study = open_study(directory)
+    rows = [member_status(study, member) for member in study.members]
+    if as_json:
+        print_json({"study": str(study.root), "designs": study.designs, "members": rows})
+        return
+    table = Table("member", "strategy", "seed", "state", "designs", "episodes")
+    for r in rows:
+        table.add_row(
+            r["member"], r["strategy"], str(r["seed"]), r["state"], f"{r['designs_done']}/{r['designs']}",
+            str(r["episodes"]),
+        )  # fmt: skip
+    out.print(table)
+    for r in rows:
+        if r["error"]:
+            out.print(f"{r['member']} failed: {r['error']}", markup=False, soft_wrap=True)
+
+
+@study_app.command("report")
+def study_report(
+    directory: StudyDir,
+    out_dir: Annotated[Optional[Path], typer.Option("--out", help="Folder (default: DIR/report).")] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Write the comparison: best evaluation per design index by strategy (mean and std over
+    seeds), the cost of design selection, the designs chosen (PNGs, study.md, study.json)."""
+    from coadapt_lab.study import open_study
+    from coadapt_lab.study_report import write_study_report
+
+    study = open_study(directory)
+    written, summary = write_study_report(study, out_dir or study.root / "report")
+    if as_json:
+        print_json(summary)
+    else:
+        out.print(f"wrote {len(written)} files to {written[0].parent}; open {written[-1]}", soft_wrap=True)
 
 
 def main() -> None:

@@ -136,7 +136,7 @@ class Config:
     provenance: dict[str, str] = field(default_factory=dict)  # how the project was made
 
 
-PRESETS = ("paper", "quick")
+PRESETS = ("paper", "quick", "study")
 
 _QUICK_OVERRIDES: dict[str, dict[str, Any]] = {
     "schedule": dict(
@@ -155,6 +155,25 @@ _QUICK_OVERRIDES: dict[str, dict[str, Any]] = {
     "sim": dict(episode_steps=100),
     "sac": dict(compile="off"),  # a demo's few thousand updates do not repay a compile
 }
+# a member of a simulated study (docs/studies.md): 3 strategies x 2 seeds x 6 designs of Daisy
+# in a few hours on two cores, with budgets large enough for the strategies to differ
+_STUDY_OVERRIDES: dict[str, dict[str, Any]] = {
+    "schedule": dict(
+        n_initial_designs=2,
+        population_training_after_designs=1,
+        episodes_initial_design=30,
+        episodes_per_design=20,
+        individual_updates_per_episode=100,
+        population_updates_per_episode=50,
+        population_policy_episodes=3,
+        eval_every=5,
+    ),
+    "proposal": dict(
+        min_episodes_to_exploit=20, pso_particles=300, pso_iterations=60, sim_particles=12, sim_iterations=5
+    ),
+    "sim": dict(episode_steps=100),
+}
+PRESET_OVERRIDES = {"paper": {}, "quick": _QUICK_OVERRIDES, "study": _STUDY_OVERRIDES}
 
 
 def make_config(robot: str, seed: int, preset: str) -> Config:
@@ -181,9 +200,33 @@ def make_config(robot: str, seed: int, preset: str) -> Config:
                 )
             },
         )
-    if preset == "quick":
-        for section, values in _QUICK_OVERRIDES.items():
-            config = replace(config, **{section: replace(getattr(config, section), **values)})
+    for section, values in PRESET_OVERRIDES[preset].items():
+        config = replace(config, **{section: replace(getattr(config, section), **values)})
+    return config
+
+
+def with_settings(config: Config, settings: dict[str, str], origin: str = "--set") -> Config:
+    """`config` with SECTION.KEY = VALUE settings (VALUE as TOML: 3, 0.5, true, "pso"), each
+    checked as coadapt.toml is; a wrong one is a ConfigError naming it."""
+    sections = {n for n in _section_types() if n != "project"}
+    for name, text in settings.items():
+        section_name, _, key = name.partition(".")
+        if section_name not in sections or not key:
+            raise ConfigError(
+                f"{origin} {name}={text}: expected SECTION.KEY with SECTION one of {', '.join(sorted(sections))}"
+            )
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text  # a bare word: a string
+        section = getattr(config, section_name)
+        where = f"{origin} {name}={text}: "
+        typed = _typed(section, {key: value}, section_name, lambda _, where=where: where)
+        config = replace(config, **{section_name: replace(section, **typed)})
+    try:
+        _check_values(config, Path(origin), to_toml(config))
+    except ConfigError as exc:
+        raise ConfigError(re.sub(rf"^{re.escape(origin)}:\d+: ", f"{origin}: ", str(exc))) from None
     return config
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 import sqlite3
+import tempfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from coadapt_lab.episode_file import EpisodeLayout, read_episode_file
+from coadapt_lab.episode_file import EpisodeLayout, read_episode_file, write_episode_file
 from coadapt_lab.episodes import Episode
 from coadapt_lab.errors import AdapterError, InvalidDesign, InvalidEpisode, LabError, write_failure
 from coadapt_lab.learn.learner import Learner
@@ -283,6 +284,7 @@ def _design_matching(project: Project, vector: dict[str, float], where: str) -> 
 class TrialReport:
     episodes: list[dict[str, Any]] = field(default_factory=list)  # id, purpose, steps, return, policy
     interrupted: str | None = None  # after Ctrl-C: exactly what was kept of the trial in flight
+    repeats: list[str] = field(default_factory=list)  # trials identical to a stored one, not stored
 
 
 def run_trials(
@@ -299,35 +301,22 @@ def run_trials(
     `schedule.eval_every` episodes. Ctrl-C keeps a training episode in flight (truncated), drops
     an evaluation in flight, and stops; `interrupted` says which."""
     store, schedule = project.store, project.config.schedule
-    row = store.current_design()
-    if row is None:
-        raise LabError(
-            "the project has no current design: run `coadapt-lab next-design` or `design add` first"
-        )
-    layout = episode_layout(project)
-    if (adapter.spec.n_obs, adapter.spec.n_act) != (layout.n_obs, layout.n_act):
-        raise AdapterError(
-            f"adapter spec has {adapter.spec.n_obs} observations and {adapter.spec.n_act} actions: "
-            f"expected {layout.n_obs} and {layout.n_act} for robot {layout.robot}"
-        )
-    # a simulation builds the design; a robot's adapter learns its limits and stand pose from it
-    adapter.mount(project.design_space.from_mapping(row.effective_params))
-    learner = Learner.open(project)
+    row, learner = _mounted(project, adapter)
     learner.catch_up()
     scaled = learner.scaled_design(row.id)
     report = TrialReport()
     task = project.config.task
     for _ in range(n_episodes):
         population = learner.acts_with_population(row.id)
-        n_stored = len(store.episode_summaries(row.id))
-        seed = int(np.random.default_rng([project.seed, row.id, n_stored]).integers(2**31))
+        seed = _trial_seed(project, row.id, store.next_episode_id())
+        noise = learner.agent.trial_noise(seed)
 
-        def policy(obs: np.ndarray, population: bool = population) -> np.ndarray:
-            return learner.agent.act(obs, scaled, population=population, deterministic=False)
+        def policy(obs: np.ndarray, population: bool = population, noise: Any = noise) -> np.ndarray:
+            return learner.agent.act(obs, scaled, population, deterministic=False, noise=noise)
 
         episode, interrupted = run_episode(adapter, policy, seed, task, source=adapter_name)
         entry = _store_trial(
-            project, row.id, episode, "population" if population else "individual", on_stored
+            project, row.id, episode, "population" if population else "individual", on_stored, report
         )
         if entry:
             report.episodes.append(entry)
@@ -368,7 +357,7 @@ def run_trials(
                     "the evaluation in flight was dropped (an evaluation cut short is not stored)"
                 )
                 break
-            entry = _store_trial(project, row.id, evaluation, "individual-deterministic", on_stored)
+            entry = _store_trial(project, row.id, evaluation, "individual-deterministic", on_stored, report)
             if entry:
                 report.episodes.append(entry)
                 if progress:
@@ -376,10 +365,98 @@ def run_trials(
     return report
 
 
+def _mounted(project: Project, adapter: Any) -> tuple[DesignRow, Learner]:
+    """The current design, mounted on the adapter once its spec is checked, and the learner."""
+    row = project.store.current_design()
+    if row is None:
+        raise LabError(
+            "the project has no current design: run `coadapt-lab next-design` or `design add` first"
+        )
+    layout = episode_layout(project)
+    if (adapter.spec.n_obs, adapter.spec.n_act) != (layout.n_obs, layout.n_act):
+        raise AdapterError(
+            f"adapter spec has {adapter.spec.n_obs} observations and {adapter.spec.n_act} actions: "
+            f"expected {layout.n_obs} and {layout.n_act} for robot {layout.robot}"
+        )
+    # a simulation builds the design; a robot's adapter learns its limits and stand pose from it
+    adapter.mount(project.design_space.from_mapping(row.effective_params))
+    return row, Learner.open(project)
+
+
+def _trial_seed(project: Project, design_id: int, episode_id: int) -> int:
+    """The seed of the trial to be stored as `episode_id`: ids are never reused (not after a
+    quarantine or removal), so neither are seeds; a trial lost to a kill is rerun with its own."""
+    return int(np.random.default_rng([project.seed, design_id, episode_id]).integers(2**31))
+
+
+def dry_run_trials(
+    project: Project,
+    adapter: Any,
+    adapter_name: str,
+    n_episodes: int,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """N trials as `run_trials` would run them next (the current design, the policy its next
+    episode would use), stored nowhere and trained on by nothing: each episode is written to a
+    scratch file and read back by the import rules, so a dry run also proves the files valid."""
+    row, learner = _mounted(project, adapter)
+    scaled = learner.scaled_design(row.id)
+    population = learner.acts_with_population(row.id)
+    layout, task = episode_layout(project), project.config.task
+    next_id = project.store.next_episode_id()
+    results: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="coadapt-dry-run-") as scratch:
+        for trial in range(1, n_episodes + 1):
+            seed = _trial_seed(project, row.id, next_id + trial - 1)
+            noise = learner.agent.trial_noise(seed)
+            episode, interrupted = run_episode(
+                adapter,
+                lambda obs, noise=noise: learner.agent.act(obs, scaled, population, False, noise),
+                seed,
+                task,
+                source=adapter_name,
+            )
+            result: dict[str, Any] = {
+                "trial": trial,
+                "policy": "population" if population else "individual",
+                "steps": 0,
+                "stop_reason": "Ctrl-C" if interrupted and episode is None else None,
+            }
+            if episode is not None:
+                path = Path(scratch) / f"trial-{trial}.npz"
+                metadata = {**episode.metadata, "robot": layout.robot, "design_id": row.id}
+                write_episode_file(path, episode, metadata, adapter.spec.control_hz, with_rewards=False)
+                read_episode_file(path, layout, task)  # raises InvalidEpisode: the rules of an import
+                result.update(
+                    steps=episode.n_steps,
+                    episode_return=episode.episode_return,
+                    forward_m=task.summary(episode.base_poses).forward_m,
+                    stop_reason=episode.metadata.get("stop_reason"),
+                )
+            results.append(result)
+            if progress:
+                progress(result)
+            if interrupted:
+                break
+    return results
+
+
 def _store_trial(
-    project: Project, design_id: int, episode: Episode | None, policy: str, on_stored: EpisodeHook | None
+    project: Project,
+    design_id: int,
+    episode: Episode | None,
+    policy: str,
+    on_stored: EpisodeHook | None,
+    report: TrialReport,
 ) -> dict[str, Any] | None:
     if episode is None:
+        return None
+    same = project.store.episode_with_hash(episode.sha256())
+    if same is not None:  # a stand-in that ignores the seed, run twice with the same networks
+        report.repeats.append(
+            f"the {episode.purpose} trial repeated {episode_label(same[0])} exactly (a deterministic "
+            "stand-in for the robot): stored once"
+        )
         return None
     episode = Episode(**{**episode.__dict__, "metadata": {**episode.metadata, "policy": policy}})
     episode_id = store_episode(project, design_id, episode)

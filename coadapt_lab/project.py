@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from coadapt_lab import __version__
-from coadapt_lab.config import Config, make_config, read_config, to_toml
+from coadapt_lab.config import Config, make_config, read_config, to_toml, with_settings
 from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import (
     LabError,
@@ -148,6 +148,21 @@ class Project:
         finally:
             handle.close()
 
+    def locked_by(self) -> str | None:
+        """The PID holding the writer lock now, or None (a peek: the lock is not taken)."""
+        path = self.root / LOCK_NAME
+        if not path.exists():
+            return None
+        with open(path) as handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except OSError as exc:
+                if exc.errno not in (errno.EAGAIN, errno.EACCES):
+                    raise
+                return handle.read().strip() or "unknown"
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            return None
+
     def remove_debris(self) -> list[Path]:
         """What a crash can leave, removed by the next writer (it holds the lock, so nothing is
         being written): temporary files of atomic writes, staging folders of export-parts, and
@@ -172,8 +187,11 @@ def is_project(path: Path) -> bool:
     return (path / CONFIG_NAME).is_file() and (path / DB_NAME).is_file()
 
 
-def init_project(root: Path, robot: str, seed: int, preset: str) -> Project:
+def init_project(
+    root: Path, robot: str, seed: int, preset: str, settings: dict[str, str] | None = None
+) -> Project:
     """Create the project directory of DESIGN.md §3. Refuses existing projects and non-empty dirs.
+    `settings` (SECTION.KEY -> VALUE) change the preset's coadapt.toml (config.with_settings).
 
     Everything is built in a temporary sibling folder and renamed into place, so a failure
     leaves nothing behind.
@@ -185,6 +203,8 @@ def init_project(root: Path, robot: str, seed: int, preset: str) -> Project:
         raise ProjectExists(f"{root} exists and is not an empty directory")
     robot_description(robot)  # unknown robot -> ConfigError before anything is written
     config = replace(make_config(robot, seed, preset), provenance=provenance())
+    if settings:
+        config = with_settings(config, settings)
     root.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
     try:

@@ -56,12 +56,12 @@ def write_report(project: Project, out_dir: Path) -> list[Path]:
     }
     written = []
     for name, figure in figures.items():
-        written.append(_save(figure, out_dir / name))
+        written.append(save_figure(figure, out_dir / name))
     written.append(_markdown(project, tested, summaries, evaluations, out_dir, list(figures)))
     return written
 
 
-def _save(figure: Any, path: Path) -> Path:
+def save_figure(figure: Any, path: Path) -> Path:
     from io import BytesIO
 
     buffer = BytesIO()
@@ -151,6 +151,20 @@ def _parameters(project: Project, tested: list[Any]) -> Any:
     return figure
 
 
+def pca_plane(scaled: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mean, (2, d) principal directions, (n, 2) coordinates) of (n, d) scaled designs; the
+    first two axes of the space where the designs do not spread."""
+    mean = scaled.mean(axis=0)
+    centred = scaled - mean
+    dim = scaled.shape[1]
+    if len(scaled) >= 2 and np.linalg.matrix_rank(centred) >= 1:
+        _, _, vt = np.linalg.svd(centred, full_matrices=False)
+        components = np.vstack([vt[:2], np.zeros((2, dim))])[:2]
+    else:
+        components = np.eye(dim)[:2]
+    return mean, components, centred @ components.T
+
+
 def _design_space(project: Project, tested: list[Any]) -> Any:
     """PCA plane of the tested designs, coloured by the critic's Eq. 5 objective."""
     from coadapt_lab.learn.learner import Learner
@@ -158,14 +172,7 @@ def _design_space(project: Project, tested: list[Any]) -> Any:
 
     space = project.design_space
     scaled = np.array([space.to_unit(space.from_mapping(d.effective_params).vector) for d in tested])
-    mean = scaled.mean(axis=0)
-    centred = scaled - mean
-    if len(tested) >= 2 and np.linalg.matrix_rank(centred) >= 1:
-        _, _, vt = np.linalg.svd(centred, full_matrices=False)
-        components = np.vstack([vt[:2], np.zeros((2, space.dim))])[:2]
-    else:
-        components = np.eye(space.dim)[:2]
-    coords = centred @ components.T
+    mean, components, coords = pca_plane(scaled)
     figure, ax = plt.subplots(figsize=(7, 5.5))
     span = max(float(np.abs(coords).max()) * 1.3, 0.5)
     axis = np.linspace(-span, span, GRID)

@@ -315,7 +315,7 @@ class Store:
                 return int(rows[0][0]), quarantined
         return None
 
-    def _next_episode_id(self) -> int:
+    def next_episode_id(self) -> int:
         """Ids are never reused: not those of quarantined episodes, nor of removed ones."""
         tables = ("episodes", "quarantined_episodes", "removed_episodes")
         sql = " union all ".join(f"select max(id) from {t}" for t in tables)
@@ -326,7 +326,7 @@ class Store:
         arrays = episode.arrays()
         layout = {k: {"dtype": str(a.dtype), "shape": list(a.shape)} for k, a in arrays.items()}
         row: dict[str, Any] = {
-            "id": self._next_episode_id(),
+            "id": self.next_episode_id(),
             "design_id": design_id,
             "source": episode.source,
             "purpose": episode.purpose,

@@ -4,11 +4,16 @@ feeding poses over the udp-json protocol."""
 
 import json
 import socket
+import subprocess
+import sys
 import threading
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_user_error, cli_env, configure
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -175,3 +180,72 @@ def test_pose_sources_are_named_in_one_line(monkeypatch):
     with pytest.raises(AdapterError, match="unknown pose source 'vicon'"):
         open_pose_source("vicon:1.2.3.4")
     assert open_pose_source("udp-json:127.0.0.1:9999").address == ("127.0.0.1", 9999)
+
+
+class ImitationAsRobot(HebiDaisyImitation):
+    """HEBI's imitation group as the tool sees a real robot: the pre-trial checklist applies."""
+
+    def __init__(self, **options):
+        super().__init__(soft_start_s=0.05, **options)
+        self.spec = replace(self.spec, extra={**self.spec.extra, "simulated": False})
+
+
+# the console entry point with the robot above installed as a lab's plug-in adapter would be
+WITH_BENCH_ROBOT = (
+    "import coadapt_lab.adapters.registry as registry; "
+    "registry.BUILT_IN['bench-daisy'] = 'test_hebi_daisy:ImitationAsRobot'; "
+    "from coadapt_lab.cli import main; main()"
+)
+
+
+def trials_on(project, *args):
+    """ingest-episodes on a project, stdin not a terminal (as in a script or CI)."""
+    return subprocess.run(
+        [sys.executable, "-c", WITH_BENCH_ROBOT, "ingest-episodes", "-p", str(project.root), *args],
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=cli_env({"PYTHONPATH": str(Path(__file__).parent)}),
+    )
+
+
+@pytest.fixture
+def short_trials(project):
+    start_design(project, project.design_space.original().as_dict(), "initial")
+    opened = configure(project, sim__episode_steps=8, schedule__eval_every=0)
+    yield opened
+    opened.close()
+
+
+def test_a_designs_first_trial_on_a_robot_waits_for_its_checklist(short_trials):
+    refused = trials_on(short_trials, "--adapter", "bench-daisy", "--no-train")
+    assert_user_error(refused, "pre-trial checklist of design-0001 is not confirmed", "--yes")
+    assert short_trials.store.counts() == {}  # no trial ran
+
+    confirmed = trials_on(short_trials, "--adapter", "bench-daisy", "--no-train", "--yes")
+    assert confirmed.returncode == 0, confirmed.stderr
+    assert "Before the first trial of design-0001 on bench-daisy" in confirmed.stderr
+    for item in ("carries design-0001 as proposed", "area around the robot is clear", "e-stop is at hand"):
+        assert item in confirmed.stderr
+    assert short_trials.store.counts()[1][0] == 1
+    assert any(e["command"] == "checklist" for e in short_trials.store.events())
+
+    again = trials_on(short_trials, "--adapter", "bench-daisy", "--no-train")  # confirmed once
+    assert again.returncode == 0, again.stderr
+    assert "Before the first trial" not in again.stderr
+    assert short_trials.store.counts()[1][0] == 2
+
+
+def test_a_dry_run_runs_the_loop_on_the_imitation_group_and_stores_nothing(short_trials):
+    before = (short_trials.root / "coadapt.db").read_bytes()
+    result = trials_on(short_trials, "--adapter", "hebi-daisy", "--dry-run", "--episodes", "2", "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["adapter"] == "hebi-daisy-imitation" and report["stored"] is False
+    assert [t["steps"] for t in report["trials"]] == [8, 8]  # whole trials, valid as files
+    assert all(t["policy"] == "population" for t in report["trials"])
+    assert (short_trials.root / "coadapt.db").read_bytes() == before
+    assert "Before the first trial" not in result.stderr  # a dry run moves no robot
+    refused = trials_on(short_trials, "tests/data/none.npz", "--dry-run")
+    assert refused.returncode == 2 and "--dry-run and --yes are for trials on an --adapter" in refused.stderr

@@ -68,6 +68,14 @@ class HebiDaisyAdapter:
     """HardwareAdapter for a real Daisy (or, with `imitation`, HEBI's imitation group)."""
 
     imitation = False
+    dry_run_adapter = "hebi-daisy-imitation"  # what `ingest-episodes --dry-run` runs instead
+    checklist = (
+        "the area around the robot is clear, and nobody stands within reach of a leg",
+        "the e-stop is at hand (a stop clears the commands; the modules go limp 0.5 s later: "
+        "the robot stands on the ground or a stand, never held up by its legs alone)",
+        f"the pose source ({ENV_VAR}) is running; for motion capture, the rigid body's +x is the "
+        "robot's front (legs 1 and 2) and the robot stands level (leg odometry's reference)",
+    )
 
     def __init__(
         self,

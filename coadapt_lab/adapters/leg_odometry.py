@@ -97,7 +97,8 @@ class LegOdometryPoseSource(PoseSource):
         if self._feet is not None:
             moved = (feet - self._feet)[:, :2]
             planted = self._planted(moved, np.flatnonzero(low & self._low), efforts)
-            self._position[:2] -= moved[planted].mean(axis=0)
+            if planted:  # none when the weight passed to other feet between the two readings
+                self._position[:2] -= moved[planted].mean(axis=0)
         self._position[2] = self._model.foot_radius - depth[low].mean()
         self._feet, self._low = feet, low
         self._lost, self._read_at = None, time.monotonic()
@@ -108,7 +109,7 @@ class LegOdometryPoseSource(PoseSource):
             float(np.abs(np.nan_to_num(efforts[self._model.limb_joints(i)])).sum()) for i in range(len(moved))
         ]
         groups = [[j for j in low if np.linalg.norm(moved[j] - moved[i]) < AGREE_M] for i in low]
-        return max(groups, key=lambda group: (len(group), sum(load[j] for j in group)))
+        return max(groups, key=lambda group: (len(group), sum(load[j] for j in group)), default=[])
 
     def _imu_rotation(self, orientations: np.ndarray | None) -> np.ndarray | None:
         """The body's rotation since the trial began (x y z w), or None without IMU readings."""

@@ -46,6 +46,7 @@ class CoadaptationAgent:
         self, n_obs: int, n_act: int, n_design: int, sac: SACConfig, schedule: ScheduleConfig, seed: int
     ):
         self.sac_config, self.schedule = sac, schedule
+        self.init_args = (n_obs, n_act, n_design, sac, schedule, seed)  # to build a copy elsewhere
         self.generator = torch.Generator().manual_seed(seed)
         torch.manual_seed(seed)  # network initialisation
         self.rng = np.random.default_rng(seed)  # minibatch indices
@@ -61,6 +62,12 @@ class CoadaptationAgent:
         """Algorithm 1: pi_ind = pi_pop, Q_ind = Q_pop when a new design starts."""
         self.individual.copy_from(self.population)
         self.design_id = design_id
+
+    @staticmethod
+    def trial_noise(seed: int) -> torch.Generator:
+        """A trial's own exploration noise, from its seed: a trial run again (after a stop, in
+        another process) draws the same, and two trials never share it, trained on or not."""
+        return torch.Generator().manual_seed(seed)
 
     # training ----------------------------------------------------------------------------
     def train(
@@ -90,16 +97,22 @@ class CoadaptationAgent:
 
     # acting ------------------------------------------------------------------------------
     def act(
-        self, observation: np.ndarray, scaled_design: np.ndarray, population: bool, deterministic: bool
+        self,
+        observation: np.ndarray,
+        scaled_design: np.ndarray,
+        population: bool,
+        deterministic: bool,
+        noise: torch.Generator | None = None,
     ) -> np.ndarray:
-        """(n_act,) action in [-1, 1] for one observation of the robot."""
+        """(n_act,) action in [-1, 1] for one observation of the robot; a stochastic action
+        draws from `noise` (a trial's own, `trial_noise`) or else the agent's generator."""
         sac = self.population if population else self.individual
         x = torch.from_numpy(np.concatenate([observation, scaled_design]).astype(np.float32))[None]
         with torch.no_grad(), one_thread():
             if deterministic:
                 action = sac.actor.deterministic(x)
             else:
-                action, _ = sac.actor.sample(x, self.generator)
+                action, _ = sac.actor.sample(x, noise or self.generator)
         return action[0].numpy().astype(np.float64)
 
     def is_finite(self) -> bool:

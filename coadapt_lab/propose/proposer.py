@@ -9,8 +9,10 @@ seed and the project's history, so the same project and commands give the same p
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -26,8 +28,10 @@ from coadapt_lab.propose.constraints import Constraints
 from coadapt_lab.propose.exploration import NoveltyObjective, random_design
 from coadapt_lab.propose.objective import QObjective
 from coadapt_lab.propose.pso import BatchObjective, PSOSettings, SearchResult, pso_maximise
+from coadapt_lab.propose.rollout_pool import AUTO_MIN_ROLLOUTS, RolloutPool
 from coadapt_lab.propose.schedule import Slot, episode_budget, initial_designs, next_slot
 from coadapt_lab.propose.sim_objective import SimObjective
+from coadapt_lab.ray_session import ray_session
 from coadapt_lab.store import DesignRow
 from coadapt_lab.support import SupportOracle
 
@@ -46,6 +50,8 @@ class ProposalOptions:
     replace: bool = False
     force: bool = False
     adapter: str | None = None  # the simulation the `sim` strategy rolls out on (None: the robot's)
+    workers: int | None = None  # Ray actors for the `sim` strategy's rollouts (0: serial; None: auto)
+    address: str | None = None  # the Ray cluster they run on (None: RAY_ADDRESS, else a local Ray)
 
 
 @dataclass
@@ -286,28 +292,53 @@ class DesignSearch:
         config = self.project.config
         name = adapter_name_for(self.options.adapter, config.project.robot)
         adapter = open_adapter(name, config.project.robot, config.sim)
+        n_rescored = 2 * self.options.top_k + 2
+        n_workers = self._rollout_workers(
+            self.config.sim_particles * (self.config.sim_iterations + 1) + n_rescored
+        )
         try:
             if not adapter.spec.can_mount:
                 raise ProposalRefused(
                     f"--strategy sim needs an adapter that mounts designs itself; {name} cannot"
                 )
-            objective = SimObjective(
-                adapter, self.learner.agent, self.space, config.task, seed=self.project.seed
-            )
-            settings = PSOSettings(
-                self.config.sim_particles,
-                self.config.sim_iterations,
-                self.config.pso_c1,
-                self.config.pso_c2,
-                self.config.pso_w,
-            )
-            result = self._optimise(self._penalised(objective), settings, self.options.optimizer)
-            details.update(strategy="sim", optimizer=self.options.optimizer, adapter=name)
-            return self._finish(
-                result, self._penalised(objective), details, n_rescored=2 * self.options.top_k + 2
-            )
+            with ExitStack() as resources:
+                pool = None
+                if n_workers:
+                    ray = resources.enter_context(ray_session(self.options.address, num_cpus=n_workers))
+                    pool = RolloutPool(
+                        ray, n_workers, adapter_name=name, robot=config.project.robot, sim=config.sim,
+                        agent_shape=self.learner.agent.init_args,
+                        agent_state=self.learner.agent.state_dict(), space=self.space,
+                        task=config.task, seed=self.project.seed,
+                    )  # fmt: skip
+                    resources.callback(pool.close)
+                objective = SimObjective(
+                    adapter, self.learner.agent, self.space, config.task, seed=self.project.seed, pool=pool
+                )
+                settings = PSOSettings(
+                    self.config.sim_particles,
+                    self.config.sim_iterations,
+                    self.config.pso_c1,
+                    self.config.pso_c2,
+                    self.config.pso_w,
+                )
+                result = self._optimise(self._penalised(objective), settings, self.options.optimizer)
+                details.update(strategy="sim", optimizer=self.options.optimizer, adapter=name)
+                chosen = self._finish(result, self._penalised(objective), details, n_rescored=n_rescored)
+                details.update(simulated_episodes=objective.n_rollouts, rollout_workers=n_workers)
+                return chosen
         finally:
             adapter.close()
+
+    def _rollout_workers(self, n_rollouts: int) -> int:
+        """--workers N; by default Ray on every core where the rollouts repay its start, and
+        serial inside a Ray worker (a study's member holds the cores it was given)."""
+        if self.options.workers is not None:
+            return self.options.workers
+        cores = os.cpu_count() or 1
+        if n_rollouts < AUTO_MIN_ROLLOUTS or cores < 2 or _in_ray_worker():
+            return 0
+        return cores
 
     def _pso_settings(self) -> PSOSettings:
         c = self.config
@@ -412,3 +443,10 @@ class DesignSearch:
         latest = tested[-1]
         vector = self.space.from_mapping(latest.effective_params).vector
         return {"design_id": latest.id, "predicted_objective": self._critic_value(vector)}
+
+
+def _in_ray_worker() -> bool:
+    import sys
+
+    ray = sys.modules.get("ray")  # imported only where Ray is in use
+    return ray is not None and ray.is_initialized()

@@ -4,6 +4,8 @@ candidate starts from the same seeded start state, so their returns compare like
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from coadapt_lab.adapters.base import HardwareAdapter
@@ -21,13 +23,20 @@ class SimObjective:
         space: DesignSpace,
         task: Task,
         seed: int,
+        pool: Any = None,
     ):
+        """`pool` (a RolloutPool) runs the rollouts on Ray actors instead, with the same result."""
         self.adapter, self.agent, self.space, self.task, self.seed = adapter, agent, space, task, seed
+        self.pool = pool
         self.n_rollouts = 0
 
     def __call__(self, designs: np.ndarray) -> np.ndarray:
         """(m, d) designs in SI units -> (m,) episode returns."""
-        return np.array([self._rollout(design) for design in np.asarray(designs)])
+        designs = np.asarray(designs)
+        if self.pool is not None:
+            self.n_rollouts += len(designs)
+            return self.pool.returns(designs)
+        return np.array([self._rollout(design) for design in designs])
 
     def _rollout(self, design: np.ndarray) -> float:
         self.adapter.mount(self.space.validate(design))

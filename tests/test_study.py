@@ -1,0 +1,183 @@
+"""Simulated studies on a local Ray (issue 15): a tiny study of 2 strategies x 2 seeds x 2
+designs, its report against the members' own stores, a run killed mid-way that resumes, a member
+that fails while the others go on, the bad input a lab can give, and the simulation baseline's
+rollouts on Ray actors against the serial path."""
+
+import json
+import os
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from conftest import CLI, assert_user_error, cli_env, run_cli
+
+from coadapt_lab.main_job import finished_designs, run_coadaptation
+from coadapt_lab.project import Project, best_evaluation_report, init_project
+from coadapt_lab.propose.proposer import ProposalOptions, propose_next
+from coadapt_lab.study import open_study
+
+# every budget at its smallest: the machinery, not the learning
+TINY = {
+    "schedule.n_initial_designs": "1",
+    "schedule.population_training_after_designs": "0",
+    "schedule.episodes_initial_design": "2",
+    "schedule.episodes_per_design": "2",
+    "schedule.individual_updates_per_episode": "20",
+    "schedule.population_updates_per_episode": "10",
+    "schedule.eval_every": "1",
+    "schedule.population_policy_episodes": "1",
+    "proposal.min_episodes_to_exploit": "1",
+    "proposal.pso_particles": "50",
+    "proposal.pso_iterations": "5",
+    "sim.episode_steps": "20",
+}
+SETTINGS = [arg for key, value in TINY.items() for arg in ("--set", f"{key}={value}")]
+
+
+def init_tiny(folder, *extra):
+    result = run_cli(
+        "study", "init", str(folder), "--strategies", "q,sim", "--seeds", "0,1", "--preset", "quick",
+        "--designs", "2", *SETTINGS, *extra,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    return open_study(folder)
+
+
+def members_ray_free():
+    """No Ray process is left behind by a finished or killed run."""
+    found = subprocess.run(["pgrep", "-f", "ray::|raylet|gcs_server"], capture_output=True, text=True)
+    return found.stdout.strip() == ""
+
+
+@pytest.mark.slow  # a local Ray start (seconds) and four tiny co-adaptations on two CPUs
+def test_a_tiny_study_runs_reports_what_its_members_stored_and_names_a_failed_member(tmp_path):
+    study = init_tiny(tmp_path / "study")
+    failing = study.member("q-seed1").path / "coadapt.toml"  # its critic is never trained: refused
+    failing.write_text(
+        failing.read_text().replace(
+            "population_training_after_designs = 0", "population_training_after_designs = 5"
+        )
+    )
+    result = run_cli("study", "run", str(study.root), timeout=900)
+    assert result.returncode == 1, result.stderr
+    assert "error: q-seed1: the population critic is untrained" in result.stderr
+    assert "3 of 4 members done, 1 failed" in result.stdout
+    assert members_ray_free()
+
+    status = json.loads(run_cli("study", "status", str(study.root), "--json").stdout)
+    states = {m["member"]: m["state"] for m in status["members"]}
+    assert states == {"q-seed0": "done", "q-seed1": "failed", "sim-seed0": "done", "sim-seed1": "done"}
+
+    report = run_cli("study", "report", str(study.root), "--json")
+    assert report.returncode == 0, report.stderr
+    summary = json.loads(report.stdout)
+    for name in (
+        "best_evaluation_per_design.png",
+        "design_selection_cost.png",
+        "designs_chosen.png",
+        "study.md",
+    ):
+        assert (study.root / "report" / name).stat().st_size > 1000
+    for strategy in ("q", "sim"):  # the numbers, recomputed from the members' stores
+        members = [m for m in study.members if m.strategy == strategy]
+        for index in range(2):
+            forward, returns = [], []
+            for member in members:
+                with Project(member.path) as project:
+                    done = finished_designs(project)
+                    if len(done) > index:
+                        best = best_evaluation_report(project.store, project.config.sim.control_hz)[
+                            done[index]
+                        ]
+                        forward.append(best["forward_m"])
+                        returns.append(best["return"])
+            row = summary["strategies"][strategy]["per_design"][index]
+            assert row["forward_m"]["n"] == len(forward)
+            assert row["forward_m"]["mean"] == pytest.approx(np.mean(forward))
+            assert row["return"]["mean"] == pytest.approx(np.mean(returns))
+            if len(returns) > 1:
+                assert row["return"]["std"] == pytest.approx(np.std(returns, ddof=1))
+    sim_cost = summary["strategies"]["sim"]["simulated_episodes"]
+    assert sim_cost["mean"] > 0 and summary["strategies"]["q"]["simulated_episodes"]["mean"] == 0
+
+
+@pytest.mark.slow  # two local Ray starts and a co-adaptation killed in the middle
+def test_a_study_killed_mid_run_continues_where_each_member_stands(tmp_path):
+    study = init_tiny(tmp_path / "study")
+    run = subprocess.Popen(
+        [*CLI, "study", "run", str(study.root)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=cli_env(), start_new_session=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 600
+    stored = {}
+    while time.monotonic() < deadline and not stored:
+        time.sleep(1)
+        for member in study.members:
+            with Project(member.path) as project:
+                ids = [e.id for e in project.store.episode_summaries()]
+                if ids and len(finished_designs(project)) < 2:
+                    stored[member.name] = ids
+    assert stored, "no member stored an episode in time"
+    os.killpg(run.pid, signal.SIGKILL)  # the driver and everything it started, at once
+    run.wait()
+    time.sleep(2)
+    kept = {}
+    for member in study.members:
+        with Project(member.path) as project:
+            kept[member.name] = [e.id for e in project.store.episode_summaries()]
+    assert any(kept[m] and len(kept[m]) < 6 for m in kept)  # somebody really was cut off
+
+    again = run_cli("study", "run", str(study.root), timeout=900)
+    assert again.returncode == 0, again.stderr
+    assert "4 of 4 members done, 0 failed" in again.stdout
+    for member in study.members:
+        with Project(member.path) as project:
+            assert len(finished_designs(project)) == 2
+            ids = [e.id for e in project.store.episode_summaries()]
+            assert ids[: len(kept[member.name])] == kept[member.name]  # nothing stored was redone
+
+
+def test_bad_study_input_is_one_line_each(tmp_path):
+    assert_user_error(
+        run_cli("study", "init", str(tmp_path / "a"), "--strategies", "q,magic"), "unknown strategy 'magic'"
+    )
+    assert_user_error(
+        run_cli("study", "init", str(tmp_path / "b"), "--robot", "tripod"), "unknown robot 'tripod'"
+    )
+    assert_user_error(
+        run_cli("study", "init", str(tmp_path / "c"), "--designs", "2", "--preset", "quick"),
+        "ends within the 2 initial designs",
+    )
+    assert_user_error(
+        run_cli("study", "init", str(tmp_path / "d"), "--set", "schedule.eval_every=often"),
+        "schedule.eval_every",
+    )
+    assert not any(tmp_path.iterdir())  # nothing written by any of them
+    assert_user_error(run_cli("study", "status", str(tmp_path)), "is not a study: no study.toml")
+    study = init_tiny(tmp_path / "study")
+    refused = run_cli("study", "run", str(study.root), "--address", "127.0.0.1:9")  # nothing listens
+    assert_user_error(refused, "cannot reach the Ray cluster at 127.0.0.1:9")
+    started = time.monotonic()
+    unroutable = run_cli("study", "run", str(study.root), env={"RAY_ADDRESS": "10.255.255.1:6379"})
+    # no Ray head there: refused by the network within 5 s, or, where something answers the
+    # port (a proxy), by the trial join within 20 s
+    assert_user_error(unroutable, "the Ray cluster at 10.255.255.1:6379 within")
+    assert time.monotonic() - started < 60
+
+
+@pytest.mark.slow  # a local Ray start and the search's rollouts twice
+def test_the_simulation_baseline_on_ray_actors_equals_the_serial_path(tmp_path):
+    chosen = []
+    for workers in (0, 2):
+        settings = {**TINY, "proposal.sim_particles": "4", "proposal.sim_iterations": "2"}
+        with init_project(tmp_path / f"w{workers}", "daisy", 5, "quick", settings) as project:
+            run_coadaptation(project, None, 1, record=False)  # the initial design and its episodes
+            proposal = propose_next(project, ProposalOptions("sim", "pso", "random", workers=workers))
+            chosen.append((proposal.row.params, proposal.row.proposer))
+    (serial, serial_details), (parallel, parallel_details) = chosen
+    assert parallel_details["rollout_workers"] == 2 and serial_details["rollout_workers"] == 0
+    assert parallel == serial
+    assert parallel_details["predicted_objective"] == serial_details["predicted_objective"]
+    assert parallel_details["simulated_episodes"] == serial_details["simulated_episodes"] > 0
