@@ -124,7 +124,9 @@ def init(
         str, typer.Option(help="Robot description: hardware/NAME or $COADAPT_LAB_ROBOTS/NAME.")
     ] = "daisy",
     seed: Annotated[int, typer.Option(min=0, help="Project seed: every random choice derives from it.")] = 0,
-    preset: Annotated[str, typer.Option(help="paper (the paper's budgets), quick or study (a simulated study's member).")] = "paper",
+    preset: Annotated[
+        str, typer.Option(help="paper (the paper's budgets), quick or study (a simulated study's member).")
+    ] = "paper",
     as_json: JsonOption = False,
 ) -> None:
     """Create a project: coadapt.toml, coadapt.db, networks/, parts/, recordings/."""
@@ -1178,7 +1180,14 @@ def study_run(
     from coadapt_lab.study_runner import run_study
 
     study = open_study(directory)
-    report = run_study(study, address, cpus_per_member, record, say=lambda m: err.print(m, markup=False))
+    try:
+        report = run_study(study, address, cpus_per_member, record, say=lambda m: err.print(m, markup=False))
+    except KeyboardInterrupt:
+        err.print(
+            f"interrupted: every member keeps what it stored; run `coadapt-lab study run {study.root}` to continue",
+            markup=False,
+        )
+        raise typer.Exit(130) from None
     out.print(
         f"{len(report.finished) + len(report.already_done)} of {len(study.members)} members done, "
         f"{len(report.failed)} failed"

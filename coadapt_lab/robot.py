@@ -14,6 +14,7 @@ positive angle swings the leg forward on either side.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -106,13 +107,6 @@ def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
     roll, pitch, yaw = rpy
     c, s = math.cos(roll), math.sin(roll)
     return _rot_z(yaw) @ _rot_y(pitch) @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation matrix about a unit axis (Rodrigues)."""
-    x, y, z = axis
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
@@ -328,20 +322,39 @@ class RobotModel:
             world[:3, :3] = quat_to_matrix(base_pose[3:7])
             world[:3, 3] = base_pose[:3]
         frames = {self.description.root: world}
-        for joint, q in zip(self.joints, joint_positions):
-            offset = np.eye(4)
-            offset[:3, :3] = _rot_z(joint.origin_yaw)
-            if joint.origin_pitch:
-                offset[:3, :3] = offset[:3, :3] @ _rot_y(joint.origin_pitch)
-            offset[:3, 3] = joint.origin_xyz
-            motion = np.eye(4)
-            motion[:3, :3] = axis_angle_matrix(np.array(joint.axis), float(q))
-            frames[joint.child] = frames[joint.parent] @ offset @ motion
+        # every joint's motion at once (Rodrigues, vectorised), then one product per joint:
+        # leg odometry runs this at the modules' 200 Hz
+        axes = self._joint_axes
+        q = np.asarray(joint_positions, dtype=float)[:, None, None]
+        motion = np.zeros((len(self.joints), 4, 4))
+        motion[:, :3, :3] = np.eye(3) + np.sin(q) * axes + (1 - np.cos(q)) * (axes @ axes)
+        motion[:, 3, 3] = 1.0
+        local = self._joint_offsets @ motion
+        for joint, transform in zip(self.joints, local):
+            frames[joint.child] = frames[joint.parent] @ transform
         for frame, (link, origin, _) in self.contact_points.items():
             point = np.eye(4)
             point[:3, 3] = origin
             frames[frame] = frames[link] @ point
         return frames
+
+    @functools.cached_property
+    def _joint_axes(self) -> np.ndarray:
+        """(n, 3, 3) cross-product matrices of the joints' unit axes."""
+        return np.array(
+            [[[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]] for x, y, z in (j.axis for j in self.joints)]
+        )
+
+    @functools.cached_property
+    def _joint_offsets(self) -> np.ndarray:
+        """(n, 4, 4) each joint's fixed transform from its parent's frame (its origin)."""
+        offsets = np.tile(np.eye(4), (len(self.joints), 1, 1))
+        for offset, joint in zip(offsets, self.joints):
+            offset[:3, :3] = _rot_z(joint.origin_yaw)
+            if joint.origin_pitch:
+                offset[:3, :3] = offset[:3, :3] @ _rot_y(joint.origin_pitch)
+            offset[:3, 3] = joint.origin_xyz
+        return offsets
 
     @property
     def limbs(self) -> tuple[LimbSpec, ...]:

@@ -51,8 +51,34 @@ def members_ray_free():
     return found.stdout.strip() == ""
 
 
-@pytest.mark.slow  # a local Ray start (seconds) and four tiny co-adaptations on two CPUs
-def test_a_tiny_study_runs_reports_what_its_members_stored_and_names_a_failed_member(tmp_path):
+def kill_when_a_member_is_half_way(study):
+    """Start `study run`, SIGKILL it (the driver and all it started) once a member has stored an
+    episode of an unfinished co-adaptation; returns each member's stored episode ids then."""
+    run = subprocess.Popen(
+        [*CLI, "study", "run", str(study.root)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=cli_env(), start_new_session=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 600
+    started = False
+    while time.monotonic() < deadline and not started:
+        time.sleep(1)
+        for member in study.members:
+            with Project(member.path) as project:
+                if project.store.episode_summaries() and len(finished_designs(project)) < 2:
+                    started = True
+    assert started, "no member stored an episode in time"
+    os.killpg(run.pid, signal.SIGKILL)
+    run.wait()
+    time.sleep(2)
+    kept = {}
+    for member in study.members:
+        with Project(member.path) as project:
+            kept[member.name] = [e.id for e in project.store.episode_summaries()]
+    return kept
+
+
+@pytest.mark.slow  # local Ray starts and four tiny co-adaptations on two CPUs, one run killed
+def test_a_tiny_study_survives_a_kill_names_a_failed_member_and_reports_what_its_members_stored(tmp_path):
     study = init_tiny(tmp_path / "study")
     failing = study.member("q-seed1").path / "coadapt.toml"  # its critic is never trained: refused
     failing.write_text(
@@ -60,11 +86,20 @@ def test_a_tiny_study_runs_reports_what_its_members_stored_and_names_a_failed_me
             "population_training_after_designs = 0", "population_training_after_designs = 5"
         )
     )
-    result = run_cli("study", "run", str(study.root), timeout=900)
+    kept = kill_when_a_member_is_half_way(study)
+    assert any(ids and len(ids) < 6 for ids in kept.values())  # somebody really was cut off
+
+    result = run_cli("study", "run", str(study.root), timeout=900)  # continues where each stands
     assert result.returncode == 1, result.stderr
     assert "error: q-seed1: the population critic is untrained" in result.stderr
     assert "3 of 4 members done, 1 failed" in result.stdout
     assert members_ray_free()
+    for member in study.members:
+        with Project(member.path) as project:
+            ids = [e.id for e in project.store.episode_summaries()]
+            assert ids[: len(kept[member.name])] == kept[member.name]  # nothing stored was redone
+            if member.name != "q-seed1":
+                assert len(finished_designs(project)) == 2
 
     status = json.loads(run_cli("study", "status", str(study.root), "--json").stdout)
     states = {m["member"]: m["state"] for m in status["members"]}
@@ -73,13 +108,9 @@ def test_a_tiny_study_runs_reports_what_its_members_stored_and_names_a_failed_me
     report = run_cli("study", "report", str(study.root), "--json")
     assert report.returncode == 0, report.stderr
     summary = json.loads(report.stdout)
-    for name in (
-        "best_evaluation_per_design.png",
-        "design_selection_cost.png",
-        "designs_chosen.png",
-        "study.md",
-    ):
-        assert (study.root / "report" / name).stat().st_size > 1000
+    for name in ("best_evaluation_per_design.png", "design_selection_cost.png", "designs_chosen.png"):
+        assert (study.root / "report" / name).stat().st_size > 10_000  # a drawn figure, not a blank
+    assert "| design | q | sim |" in (study.root / "report" / "study.md").read_text()
     for strategy in ("q", "sim"):  # the numbers, recomputed from the members' stores
         members = [m for m in study.members if m.strategy == strategy]
         for index in range(2):
@@ -101,42 +132,6 @@ def test_a_tiny_study_runs_reports_what_its_members_stored_and_names_a_failed_me
                 assert row["return"]["std"] == pytest.approx(np.std(returns, ddof=1))
     sim_cost = summary["strategies"]["sim"]["simulated_episodes"]
     assert sim_cost["mean"] > 0 and summary["strategies"]["q"]["simulated_episodes"]["mean"] == 0
-
-
-@pytest.mark.slow  # two local Ray starts and a co-adaptation killed in the middle
-def test_a_study_killed_mid_run_continues_where_each_member_stands(tmp_path):
-    study = init_tiny(tmp_path / "study")
-    run = subprocess.Popen(
-        [*CLI, "study", "run", str(study.root)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=cli_env(), start_new_session=True,
-    )  # fmt: skip
-    deadline = time.monotonic() + 600
-    stored = {}
-    while time.monotonic() < deadline and not stored:
-        time.sleep(1)
-        for member in study.members:
-            with Project(member.path) as project:
-                ids = [e.id for e in project.store.episode_summaries()]
-                if ids and len(finished_designs(project)) < 2:
-                    stored[member.name] = ids
-    assert stored, "no member stored an episode in time"
-    os.killpg(run.pid, signal.SIGKILL)  # the driver and everything it started, at once
-    run.wait()
-    time.sleep(2)
-    kept = {}
-    for member in study.members:
-        with Project(member.path) as project:
-            kept[member.name] = [e.id for e in project.store.episode_summaries()]
-    assert any(kept[m] and len(kept[m]) < 6 for m in kept)  # somebody really was cut off
-
-    again = run_cli("study", "run", str(study.root), timeout=900)
-    assert again.returncode == 0, again.stderr
-    assert "4 of 4 members done, 0 failed" in again.stdout
-    for member in study.members:
-        with Project(member.path) as project:
-            assert len(finished_designs(project)) == 2
-            ids = [e.id for e in project.store.episode_summaries()]
-            assert ids[: len(kept[member.name])] == kept[member.name]  # nothing stored was redone
 
 
 def test_bad_study_input_is_one_line_each(tmp_path):

@@ -75,6 +75,9 @@ class LegOdometryPoseSource(PoseSource):
         """The trial's start is the origin, level, heading +x."""
         self._model = model
         self._base_modules = [model.limb_joints(i)[0] for i in range(len(model.limbs))]
+        self._limb_of_joint = np.zeros((len(model.limbs), model.n_joints))  # 1 where a joint is the limb's
+        for limb in range(len(model.limbs)):
+            self._limb_of_joint[limb, model.limb_joints(limb)] = 1.0
         self._imu_start, self._feet = None, None
         self._position = np.zeros(3)
         self._orientation = np.array([0.0, 0.0, 0.0, 1.0])
@@ -97,19 +100,21 @@ class LegOdometryPoseSource(PoseSource):
         if self._feet is not None:
             moved = (feet - self._feet)[:, :2]
             planted = self._planted(moved, np.flatnonzero(low & self._low), efforts)
-            if planted:  # none when the weight passed to other feet between the two readings
+            if len(planted):  # none when the weight passed to other feet between the two readings
                 self._position[:2] -= moved[planted].mean(axis=0)
         self._position[2] = self._model.foot_radius - depth[low].mean()
         self._feet, self._low = feet, low
         self._lost, self._read_at = None, time.monotonic()
 
-    def _planted(self, moved: np.ndarray, low: np.ndarray, efforts: np.ndarray) -> list[int]:
+    def _planted(self, moved: np.ndarray, low: np.ndarray, efforts: np.ndarray) -> np.ndarray:
         """The largest group of low feet that moved alike, the most loaded of equal groups."""
-        load = [
-            float(np.abs(np.nan_to_num(efforts[self._model.limb_joints(i)])).sum()) for i in range(len(moved))
-        ]
-        groups = [[j for j in low if np.linalg.norm(moved[j] - moved[i]) < AGREE_M] for i in low]
-        return max(groups, key=lambda group: (len(group), sum(load[j] for j in group)), default=[])
+        if not len(low):
+            return low
+        load = self._limb_of_joint @ np.abs(np.nan_to_num(efforts))  # (n_feet,) N m
+        alike = np.linalg.norm(moved[low][:, None] - moved[low][None], axis=2) < AGREE_M
+        sizes, loads = alike.sum(axis=1), alike @ load[low]
+        best = np.lexsort((-loads, -sizes))[0]
+        return low[alike[best]]
 
     def _imu_rotation(self, orientations: np.ndarray | None) -> np.ndarray | None:
         """The body's rotation since the trial began (x y z w), or None without IMU readings."""
