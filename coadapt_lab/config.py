@@ -161,15 +161,15 @@ _STUDY_OVERRIDES: dict[str, dict[str, Any]] = {
     "schedule": dict(
         n_initial_designs=2,
         population_training_after_designs=1,
-        episodes_initial_design=60,
-        episodes_per_design=40,
+        episodes_initial_design=30,
+        episodes_per_design=20,
         individual_updates_per_episode=100,
         population_updates_per_episode=50,
         population_policy_episodes=3,
         eval_every=5,
     ),
     "proposal": dict(
-        min_episodes_to_exploit=40, pso_particles=300, pso_iterations=60, sim_particles=16, sim_iterations=8
+        min_episodes_to_exploit=20, pso_particles=300, pso_iterations=60, sim_particles=16, sim_iterations=8
     ),
     "sim": dict(episode_steps=100),
 }
