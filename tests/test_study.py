@@ -45,10 +45,10 @@ def init_tiny(folder, *extra):
     return open_study(folder)
 
 
-def members_ray_free():
-    """No Ray process is left behind by a finished or killed run."""
-    found = subprocess.run(["pgrep", "-f", "ray::|raylet|gcs_server"], capture_output=True, text=True)
-    return found.stdout.strip() == ""
+def ray_heads():
+    """PIDs of the Ray clusters' own processes on this machine (another user's included)."""
+    found = subprocess.run(["pgrep", "-f", "raylet|gcs_server"], capture_output=True, text=True)
+    return set(found.stdout.split())
 
 
 def kill_when_a_member_is_half_way(study):
@@ -89,11 +89,12 @@ def test_a_tiny_study_survives_a_kill_names_a_failed_member_and_reports_what_its
     kept = kill_when_a_member_is_half_way(study)
     assert any(ids and len(ids) < 6 for ids in kept.values())  # somebody really was cut off
 
+    heads = ray_heads()
     result = run_cli("study", "run", str(study.root), timeout=900)  # continues where each stands
     assert result.returncode == 1, result.stderr
     assert "error: q-seed1: the population critic is untrained" in result.stderr
     assert "3 of 4 members done, 1 failed" in result.stdout
-    assert members_ray_free()
+    assert ray_heads() <= heads  # the local Ray it started is gone with it
     for member in study.members:
         with Project(member.path) as project:
             ids = [e.id for e in project.store.episode_summaries()]
