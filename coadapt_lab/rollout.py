@@ -12,6 +12,7 @@ from coadapt_lab.episodes import Episode
 from coadapt_lab.tasks import Task
 
 Policy = Callable[[np.ndarray], np.ndarray]  # observation -> action in [-1, 1]
+RECORDED_EXTRAS = ("pose_source", "joint_calibration")  # adapter spec extras kept in the metadata
 
 
 def run_episode(
@@ -67,11 +68,8 @@ def run_episode(
             "stop_reason": stop_reason,
             # an adapter that mounts designs is a simulation (HEBI's imitation group says so too)
             "simulated": bool(adapter.spec.extra.get("simulated", adapter.spec.can_mount)),
-            **(
-                {"pose_source": str(adapter.spec.extra["pose_source"])}
-                if "pose_source" in adapter.spec.extra
-                else {}
-            ),
+            # how a robot measured its trial: which pose source, which joint calibration
+            **{k: str(v) for k, v in adapter.spec.extra.items() if k in RECORDED_EXTRAS},
         },
     )
     return episode, interrupted

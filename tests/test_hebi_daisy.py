@@ -249,3 +249,34 @@ def test_a_dry_run_runs_the_loop_on_the_imitation_group_and_stores_nothing(short
     assert "Before the first trial" not in result.stderr  # a dry run moves no robot
     refused = trials_on(short_trials, "tests/data/none.npz", "--dry-run")
     assert refused.returncode == 2 and "--dry-run and --yes are for trials on an --adapter" in refused.stderr
+
+
+def test_a_joint_calibration_turns_and_shifts_what_the_modules_are_sent_and_read(tmp_path, monkeypatch):
+    path = tmp_path / "calibration.toml"
+    path.write_text('["leg1/shoulder"]\nsign = -1\n\n["leg2/elbow"]\nzero = 0.1\n')
+    monkeypatch.setenv("COADAPT_JOINT_CALIBRATION", str(path))
+    adapter = imitation()
+    try:
+        episode, _ = run_episode(adapter, lambda obs: np.zeros(18), 0, WalkForward())  # the stand pose
+        observation = episode.observations[-1]
+        modules = np.array(adapter.group.get_next_feedback().position)  # the imitation follows commands
+    finally:
+        adapter.close()
+    names, stand = adapter.model.joint_names, adapter.model.stand_pose
+    shoulder, elbow = names.index("leg1/shoulder"), names.index("leg2/elbow")
+    assert abs(stand[shoulder]) > 0.1  # the sign shows
+    assert modules[shoulder] == pytest.approx(-stand[shoulder])
+    assert modules[elbow] == pytest.approx(stand[elbow] + 0.1)
+    others = [i for i in range(18) if i not in (shoulder, elbow)]
+    assert np.allclose(modules[others], stand[others])
+    assert np.allclose(observation[:18], stand, atol=1e-6)  # the policy sees the description's frame
+    assert episode.metadata["joint_calibration"] == str(path)
+
+    for text, message in (
+        ('["leg1/shoulder"]\nsign = 2\n', "leg1/shoulder.sign = 2: expected 1 or -1"),
+        ('["leg9/knee"]\nsign = -1\n', "expected a table named for a joint"),
+        ('["leg1/elbow"]\nzero = "up"\n', "leg1/elbow.zero = 'up': expected a finite angle"),
+    ):
+        path.write_text(text)
+        with pytest.raises(AdapterError, match=message):
+            imitation()

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from coadapt_lab.adapters.base import AdapterSpec
+from coadapt_lab.adapters.joint_calibration import JointCalibration
 from coadapt_lab.adapters.leg_odometry import LegOdometryPoseSource
 from coadapt_lab.adapters.pose_sources import ENV_VAR, PoseLost, open_pose_source
 from coadapt_lab.config import SimConfig
@@ -85,6 +86,7 @@ class HebiDaisyAdapter:
         lookup_timeout_s: float = 5.0,
         soft_start_s: float = SOFT_START_S,
         tilt_limit_rad: float = TILT_LIMIT_RAD,
+        calibration: JointCalibration | None = None,
     ):
         if robot != "daisy":
             raise AdapterError(f"the hebi-daisy adapter drives a Daisy, not {robot!r}")
@@ -92,6 +94,7 @@ class HebiDaisyAdapter:
         self.config = sim or SimConfig()
         self.model = RobotModel(DesignSpace.for_robot(robot).original(), robot)
         self.names = module_names(self.model)
+        self.calibration = calibration or JointCalibration.from_environment(self.model.joint_names)
         self.soft_start_s, self.tilt_limit_rad = soft_start_s, tilt_limit_rad
         self.group = self._imitation_group() if self.imitation else self._discover(lookup_timeout_s)
         self.group.feedback_frequency = FEEDBACK_HZ
@@ -112,6 +115,7 @@ class HebiDaisyAdapter:
                 "pose_source": self.pose_source.name,
                 "modules": "HEBI imitation group" if self.imitation else FAMILY,
                 "simulated": self.imitation,
+                "joint_calibration": self.calibration.source,
             },
         )
         n = len(self.names)
@@ -260,7 +264,8 @@ class HebiDaisyAdapter:
 
     # I/O -----------------------------------------------------------------------------------
     def _send(self, positions: np.ndarray) -> None:
-        self._command.position = positions
+        """Targets in the description's joint frame, sent in each module's own."""
+        self._command.position = self.calibration.to_modules(positions)
         self.group.send_command(self._command)
         self.sent.append(positions.copy())
 
@@ -268,9 +273,11 @@ class HebiDaisyAdapter:
         feedback = self.group.get_next_feedback(timeout_ms=FEEDBACK_TIMEOUT_MS, reuse_fbk=self._feedback)
         if feedback is None:
             return None, None, None
-        positions, efforts = np.array(feedback.position), np.array(feedback.effort)
+        positions, velocities, efforts = self.calibration.from_modules(
+            np.array(feedback.position), np.array(feedback.velocity), np.array(feedback.effort)
+        )
         self.pose_source.feed(np.nan_to_num(positions), efforts, np.array(feedback.orientation))
-        return positions, np.array(feedback.velocity), efforts
+        return positions, velocities, efforts
 
     def _reading_before_trial(self) -> tuple[Any, Any, Any]:
         reading = self._read()
