@@ -1,10 +1,13 @@
-"""Atomic file writes: a reader or a crash never sees half a file."""
+"""Atomic file writes: a reader or a crash never sees half a file (or half a folder)."""
 
 from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -29,6 +32,22 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         os.fsync(dir_fd)
     finally:
         os.close(dir_fd)
+
+
+@contextmanager
+def staged_directory(root: Path) -> Iterator[Path]:
+    """A hidden sibling folder to build `root` in, renamed into place when the block ends (an
+    empty `root` is replaced) and removed if it fails: all or nothing."""
+    root.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
+    try:
+        yield staging
+        if root.exists():
+            root.rmdir()
+        os.replace(staging, root)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
 
 
 def sha256_file(path: Path) -> str:

@@ -10,7 +10,6 @@ import platform
 import shutil
 import sqlite3
 import subprocess
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import replace
@@ -29,7 +28,7 @@ from coadapt_lab.errors import (
     ProjectReadOnly,
     write_failure,
 )
-from coadapt_lab.files import atomic_write_bytes
+from coadapt_lab.files import atomic_write_bytes, staged_directory
 from coadapt_lab.propose.schedule import episode_budget
 from coadapt_lab.robot_description import RobotDescription, robot_description
 from coadapt_lab.store import Store
@@ -205,9 +204,7 @@ def init_project(
     config = replace(make_config(robot, seed, preset), provenance=provenance())
     if settings:
         config = with_settings(config, settings)
-    root.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
-    try:
+    with staged_directory(root) as staging:
         for sub in SUBDIRS:
             (staging / sub).mkdir()
         atomic_write_bytes(staging / CONFIG_NAME, to_toml(config).encode())
@@ -215,12 +212,6 @@ def init_project(
         details = {"seed": seed, "preset": preset, **config.provenance}
         store.log_event("init", f"created project for robot {robot}", details)
         store.close()
-        if root.exists():
-            root.rmdir()
-        os.replace(staging, root)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     return Project(root)
 
 

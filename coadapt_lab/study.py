@@ -9,9 +9,6 @@ A member persists every step as any project does, so a study is resumed by runni
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +16,7 @@ from typing import Any
 
 from coadapt_lab.config import make_config, with_settings
 from coadapt_lab.errors import LabError
-from coadapt_lab.files import atomic_write_bytes
+from coadapt_lab.files import atomic_write_bytes, staged_directory
 from coadapt_lab.main_job import finished_designs
 from coadapt_lab.project import Project, init_project, is_project
 from coadapt_lab.robot_description import robot_description
@@ -122,19 +119,11 @@ def init_study(
             f"which every strategy shares: expected more than {config.schedule.n_initial_designs}"
         )
     study = Study(root, robot, strategies, seeds, preset, designs, settings)
-    root.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
-    try:
+    with staged_directory(root) as staging:
         for member in study.members:
             member_settings = {**settings, "proposal.strategy": json.dumps(member.strategy)}
             init_project(staging / member.name, robot, member.seed, preset, member_settings).close()
         atomic_write_bytes(staging / STUDY_FILE, study.to_toml().encode())
-        if root.exists():
-            root.rmdir()
-        os.replace(staging, root)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
     return study
 
 

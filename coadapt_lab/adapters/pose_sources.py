@@ -13,7 +13,6 @@ A source whose newest pose is older than its timeout is lost: the adapter stops 
 
 from __future__ import annotations
 
-import importlib
 import json
 import math
 import os
@@ -25,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from coadapt_lab.adapters.registry import import_target
 from coadapt_lab.errors import AdapterError
 
 GROUP = "coadapt_lab.pose_sources"
@@ -157,16 +157,14 @@ def open_pose_source(spec: str | None = None) -> Any:
             f"no pose source: set {ENV_VAR} (udp-json:HOST:PORT for motion capture, leg-odometry without it; docs/hebi-daisy.md)"
         )
     name, _, argument = spec.partition(":")
-    found: dict[str, Any] = dict(BUILT_IN)
-    found.update({ep.name: ep for ep in entry_points(group=GROUP)})
+    found = dict(BUILT_IN)
+    found.update({ep.name: ep.value for ep in entry_points(group=GROUP)})
     if name not in found:
         raise AdapterError(
             f"{ENV_VAR}={spec}: unknown pose source {name!r}: expected one of {', '.join(sorted(found))}"
         )
-    source = found[name]
-    if isinstance(source, str):
-        module, _, attr = source.partition(":")
-        cls = getattr(importlib.import_module(module), attr)
-    else:
-        cls = source.load()
+    try:
+        cls = import_target(found[name])
+    except (ImportError, AttributeError) as exc:
+        raise AdapterError(f"pose source {name!r} ({found[name]}) cannot be loaded: {exc}") from None
     return cls(argument) if argument else cls()

@@ -24,14 +24,19 @@ def available_adapters() -> dict[str, str]:
     return dict(sorted(found.items()))
 
 
+def import_target(target: str) -> Any:
+    """The object an entry point's "module:attr" names (ImportError, AttributeError if none)."""
+    module_name, _, attr = target.partition(":")
+    return getattr(importlib.import_module(module_name), attr)
+
+
 def adapter_class(name: str) -> Any:
     """The class registered as `name`."""
     found = available_adapters()
     if name not in found:
         raise AdapterError(f"unknown adapter {name!r}: expected one of {', '.join(found)}")
-    module_name, _, attr = found[name].partition(":")
     try:
-        return getattr(importlib.import_module(module_name), attr)
+        return import_target(found[name])
     except (ImportError, AttributeError) as exc:
         raise AdapterError(f"adapter {name!r} ({found[name]}) cannot be loaded: {exc}") from None
 
