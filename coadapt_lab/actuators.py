@@ -11,6 +11,8 @@ cannot ask a joint to jump a radian in one 50 ms step.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,18 +41,36 @@ class PositionActuators:
             max_speed=np.array([a.max_speed for a in actuators]),
         )
 
-    def torques(self, target: np.ndarray, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """(n,) joint torques in N*m for targets and measured positions (rad) and speeds (rad/s)."""
-        wanted = np.clip(
-            self.kp * (target - position) - self.damping * velocity, -self.effort_limit, self.effort_limit
-        )
-        direction = np.sign(velocity)
-        # most torque along the motion: the torque-speed line, negative (braking) past top speed
-        along = np.maximum(self.peak_torque * (1.0 - np.abs(velocity) / self.max_speed), -self.effort_limit)
-        return np.where(wanted * direction > along, direction * along, wanted)
+    @functools.cached_property
+    def _per_joint(self) -> tuple[tuple[float, float, float, float, float], ...]:
+        """(kp, damping, output limit, peak torque, top speed) of each joint as Python floats."""
+        columns = (self.kp, self.damping, self.effort_limit, self.peak_torque, self.max_speed)
+        return tuple(zip(*(column.tolist() for column in columns)))
 
-    def ramp(self, current: np.ndarray, commanded: np.ndarray, dt: float) -> np.ndarray:
-        """The target after `dt` seconds of moving from `current` towards `commanded` at no more
+    # The two methods below run at every physics step of the simulation, joint by joint in plain
+    # Python: for the 3 to 18 joints of a robot that is several times faster than numpy's calls.
+    def torques(self, targets: Iterable[float], joint_states: Iterable[Sequence[float]]) -> list[float]:
+        """Joint torques in N*m for targets (rad) and each joint's state (position in rad, speed in
+        rad/s, anything after), as PyBullet's getJointStates gives them."""
+        out = []
+        for (kp, damping, limit, peak, top), target, (position, velocity, *_) in zip(
+            self._per_joint, targets, joint_states
+        ):
+            wanted = min(max(kp * (target - position) - damping * velocity, -limit), limit)
+            if velocity:
+                direction = 1.0 if velocity > 0 else -1.0
+                # most torque along the motion: the torque-speed line, negative (braking) past top speed
+                along = max(peak * (1.0 - abs(velocity) / top), -limit)
+                if wanted * direction > along:
+                    wanted = direction * along
+            out.append(wanted)
+        return out
+
+    def ramp(self, current: Iterable[float], commanded: Iterable[float], dt: float) -> list[float]:
+        """The targets after `dt` seconds of moving from `current` towards `commanded` at no more
         than each joint's top speed."""
-        step = self.max_speed * dt
-        return current + np.clip(commanded - current, -step, step)
+        out = []
+        for (*_, top), now, wanted in zip(self._per_joint, current, commanded):
+            step = top * dt
+            out.append(now + min(max(wanted - now, -step), step))
+        return out

@@ -166,6 +166,13 @@ def _capsule(part: PartSpec, length: float) -> tuple[list[Shape], list[tuple[flo
     return shapes, masses
 
 
+def _frozen(values: object) -> np.ndarray:
+    """A float array nobody can write into."""
+    array = np.array(values, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
 class RobotModel:
     """Kinematic and inertial description of one design of a robot."""
 
@@ -262,39 +269,41 @@ class RobotModel:
     def total_mass(self) -> float:
         return sum(link.inertial.mass for link in self.links)
 
-    @property
+    # Per-joint arrays, computed once per model (the simulation reads them at every step) and
+    # read-only, so no caller can change the model by writing into one.
+    @functools.cached_property
     def lower_limits(self) -> np.ndarray:
-        return np.array([j.lower for j in self.joints])
+        return _frozen([j.lower for j in self.joints])
 
-    @property
+    @functools.cached_property
     def upper_limits(self) -> np.ndarray:
-        return np.array([j.upper for j in self.joints])
+        return _frozen([j.upper for j in self.joints])
 
-    @property
+    @functools.cached_property
     def stand_pose(self) -> np.ndarray:
         """(18,) joint positions of action 0, clipped into each joint's range."""
-        return np.clip([j.stand for j in self.joints], self.lower_limits, self.upper_limits)
+        return _frozen(np.clip([j.stand for j in self.joints], self.lower_limits, self.upper_limits))
 
-    @property
+    @functools.cached_property
     def effort_limits(self) -> np.ndarray:
-        return np.array([j.actuator.effort_limit for j in self.joints])
+        return _frozen([j.actuator.effort_limit for j in self.joints])
 
-    @property
+    @functools.cached_property
     def max_speeds(self) -> np.ndarray:
-        return np.array([j.actuator.max_speed for j in self.joints])
+        return _frozen([j.actuator.max_speed for j in self.joints])
 
     def link(self, name: str) -> Link:
         return next(link for link in self.links if link.name == name)
 
-    @property
+    @functools.cached_property
     def action_low(self) -> np.ndarray:
         """(n,) joint targets of action -1: stand - action_range, within the limits."""
-        return np.maximum(self.stand_pose - [j.action_range for j in self.joints], self.lower_limits)
+        return _frozen(np.maximum(self.stand_pose - [j.action_range for j in self.joints], self.lower_limits))
 
-    @property
+    @functools.cached_property
     def action_high(self) -> np.ndarray:
         """(n,) joint targets of action +1."""
-        return np.minimum(self.stand_pose + [j.action_range for j in self.joints], self.upper_limits)
+        return _frozen(np.minimum(self.stand_pose + [j.action_range for j in self.joints], self.upper_limits))
 
     def action_to_positions(self, action: np.ndarray) -> np.ndarray:
         """Map actions in [-1, 1] to joint targets: 0 is the stand pose, +-1 the ends of each

@@ -67,8 +67,8 @@ def heading_angles(quaternions: np.ndarray) -> np.ndarray:
 def up_z(quaternions: np.ndarray) -> np.ndarray:
     """z of the body's up axis in the world for (..., 4) quaternions: 1 upright, -1 upside down."""
     q = np.asarray(quaternions, dtype=np.float64)
-    x, y, _, _ = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
-    return 1 - 2 * (x * x + y * y)
+    squares = q * q  # of a unit quaternion's x and y, over its squared norm
+    return 1 - 2 * (squares[..., 0] + squares[..., 1]) / squares.sum(axis=-1)
 
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:

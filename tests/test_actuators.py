@@ -9,6 +9,11 @@ from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.robot import RobotModel
 
 
+def _at_rest(n: int) -> list[tuple[float, float]]:
+    """(position, speed) of n joints at zero, standing still."""
+    return [(0.0, 0.0)] * n
+
+
 @pytest.fixture(scope="module")
 def actuators(space):
     return PositionActuators.of(RobotModel(space.original()))
@@ -21,19 +26,41 @@ def test_the_gains_and_limits_are_hebi_s_for_base_shoulder_and_elbow(actuators):
 
 def test_a_small_error_gets_the_proportional_torque_and_a_large_one_the_limit(actuators):
     n = len(actuators.kp)
-    small = actuators.torques(np.full(n, 0.1), np.zeros(n), np.zeros(n))
+    small = actuators.torques(np.full(n, 0.1), _at_rest(n))
     np.testing.assert_allclose(small, 0.1 * actuators.kp)
-    large = actuators.torques(np.full(n, -3.0), np.zeros(n), np.zeros(n))
+    large = actuators.torques(np.full(n, -3.0), _at_rest(n))
     np.testing.assert_allclose(large, -actuators.effort_limit)
 
 
 def test_a_motor_at_top_speed_cannot_drive_further_but_brakes_with_its_full_limit(actuators):
     n = len(actuators.kp)
     at_speed = actuators.max_speed.copy()
-    driving = actuators.torques(np.full(n, 3.0), np.zeros(n), at_speed)
+    driving = actuators.torques(np.full(n, 3.0), zip(np.zeros(n), at_speed))
     np.testing.assert_allclose(driving, 0.0, atol=1e-12)
-    braking = actuators.torques(np.full(n, -3.0), np.zeros(n), at_speed)
+    braking = actuators.torques(np.full(n, -3.0), zip(np.zeros(n), at_speed))
     np.testing.assert_allclose(braking, -actuators.effort_limit)
+
+
+def test_between_rest_and_top_speed_the_torque_along_the_motion_follows_the_torque_speed_line(actuators):
+    """Random targets, positions and speeds in both directions against the model written as
+    array maths: the output limit everywhere, the line only along the motion."""
+    n = len(actuators.kp)
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        targets, positions = rng.uniform(-2, 2, n), rng.uniform(-2, 2, n)
+        speeds = rng.uniform(-1.3, 1.3, n) * actuators.max_speed
+        wanted = np.clip(
+            actuators.kp * (targets - positions) - actuators.damping * speeds,
+            -actuators.effort_limit,
+            actuators.effort_limit,
+        )
+        line = np.maximum(
+            actuators.peak_torque * (1 - np.abs(speeds) / actuators.max_speed), -actuators.effort_limit
+        )
+        along = wanted * np.sign(speeds)
+        expected = np.where(along > line, np.sign(speeds) * line, wanted)
+        got = actuators.torques(targets, zip(positions, speeds))
+        np.testing.assert_array_equal(got, expected)
 
 
 def test_a_target_ramps_towards_a_command_at_the_joint_s_top_speed(actuators):

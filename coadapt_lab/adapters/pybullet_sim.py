@@ -87,6 +87,7 @@ class PyBulletSimAdapter:
             with silenced():  # PyBullet's C code prints to stdout, which is for data
                 self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         p = self._client
+        self._physics_calls = (p.getJointStates, p.setJointMotorControlArray, p.stepSimulation)
         p.resetSimulation()
         p.setGravity(0, 0, -GRAVITY)
         p.setTimeStep(1.0 / self.config.physics_hz)
@@ -154,9 +155,10 @@ class PyBulletSimAdapter:
             p.resetBaseVelocity(self._body, [0, 0, 0], [0, 0, 0])
         for j, q in zip(self._joint_ids, start):
             p.resetJointState(self._body, j, float(q), 0.0)
-        self._targets = start.copy()
-        self._torques = np.zeros(model.n_joints)
+        self._targets = start.tolist()
+        self._torques = [0.0] * model.n_joints
         self._ready = True
+        self._joint_states = p.getJointStates(self._body, self._joint_ids)
         self._start_yaw = euler_from_quaternion(self._root_state()[1])[2]  # yaw is observed from here
         return self._observe()
 
@@ -171,22 +173,19 @@ class PyBulletSimAdapter:
         if not np.all(np.isfinite(action)):
             raise AdapterError(f"{self.robot} simulation: action contains NaN or inf")
         n_clipped = int(np.count_nonzero(np.abs(action) > 1.0))
-        commanded = self.model.action_to_positions(action)
+        commanded = self.model.action_to_positions(action).tolist()
         dt = 1.0 / self.config.physics_hz
-        p = self._client
+        # the physics loop: PyBullet's calls bound once (a BulletClient looks each one up anew)
+        joint_states, apply_torques, step_physics = self._physics_calls
+        body, joints, actuators = self._body, self._joint_ids, self.actuators
+        targets, states = self._targets, self._joint_states  # the states the last observation read
         for _ in range(self.n_substeps):
-            if self.config.rate_limit_targets:
-                self._targets = self.actuators.ramp(self._targets, commanded, dt)
-            else:
-                self._targets = commanded
-            states = p.getJointStates(self._body, self._joint_ids)
-            positions = np.fromiter((s[0] for s in states), float, len(states))
-            velocities = np.fromiter((s[1] for s in states), float, len(states))
-            self._torques = self.actuators.torques(self._targets, positions, velocities)
-            p.setJointMotorControlArray(
-                self._body, self._joint_ids, pybullet.TORQUE_CONTROL, forces=self._torques.tolist()
-            )
-            p.stepSimulation()
+            targets = actuators.ramp(targets, commanded, dt) if self.config.rate_limit_targets else commanded
+            self._torques = actuators.torques(targets, states)
+            apply_torques(body, joints, pybullet.TORQUE_CONTROL, forces=self._torques)
+            step_physics()
+            states = joint_states(body, joints)
+        self._targets, self._joint_states = targets, states
         observation, info = self._observe()
         info["n_clipped"] = n_clipped
         return observation, info
@@ -196,18 +195,16 @@ class PyBulletSimAdapter:
         lists) and the info dict (base pose, termination, joint torques)."""
         assert self.model is not None
         p = self._client
-        states = p.getJointStates(self._body, self._joint_ids)
-        positions = np.array([s[0] for s in states])
-        velocities = np.array([s[1] for s in states])
+        states = self._joint_states
         position, orientation, linear, angular = self._root_state()
         base_pose = np.array([*position, *orientation])
         observation = build_observation(
             self.model,
-            positions,
-            velocities,
+            [s[0] for s in states],
+            [s[1] for s in states],
             base_pose,
-            np.asarray(linear),
-            np.asarray(angular),
+            linear,
+            angular,
             self._start_yaw,
         )
         chassis_contact = bool(p.getContactPoints(self._body, self._plane, self._root, -1))
@@ -220,7 +217,7 @@ class PyBulletSimAdapter:
             "terminated": bool(terminated),
             "flipped": flipped,
             "chassis_contact": chassis_contact,
-            "joint_torques": self._torques.copy(),
+            "joint_torques": np.array(self._torques),
             "n_clipped": 0,
         }
         return observation, info
