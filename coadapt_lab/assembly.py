@@ -15,12 +15,13 @@ from itertools import combinations
 import numpy as np
 import trimesh
 
-from coadapt_lab.fabricate import SECTIONS, Part
+from coadapt_lab.fabricate import SECTIONS, Interface, Part, SegmentTemplate, bolt_positions
 from coadapt_lab.robot import RobotModel, rpy_matrix
 from coadapt_lab.robot_meshes import link_meshes
 
 OVERLAP_MM3 = 1.0  # an intersection smaller than this is two faces bolted together
 N_POSES = 16  # sampled poses for the check of neighbouring legs
+COAXIAL_MM = 0.1  # a plate's hole may sit this far off its bolt's axis
 REFLECT_Y = np.diag([1.0, -1.0, 1.0, 1.0])
 
 
@@ -108,7 +109,7 @@ def _overlap(a: trimesh.Trimesh, b: trimesh.Trimesh) -> float:
 
 
 def assembly_problems(
-    model: RobotModel, parts: list[Part], n_poses: int = N_POSES, seed: int = 0
+    model: RobotModel, parts: list[Part], template: SegmentTemplate, n_poses: int = N_POSES, seed: int = 0
 ) -> list[str]:
     """What stops the parts going together: each problem names the two bodies and the pose."""
     parts_ = part_bodies(model, parts)
@@ -126,7 +127,68 @@ def assembly_problems(
             if volume > OVERLAP_MM3:
                 problems.append(f"{part.name} cuts into {actuator.name} standing ({volume:.0f} mm³)")
     problems += _neighbour_collisions(model, parts_, actuators, n_poses, seed)
+    problems += _bolt_problems(model, parts_, template, standing, placed)
     return problems
+
+
+def _bolt_problems(
+    model: RobotModel,
+    bodies: list[Body],
+    template: SegmentTemplate,
+    frames: dict[str, np.ndarray],
+    placed: dict[str, trimesh.Trimesh],
+) -> list[str]:
+    """Screws where the actuators take them: on the template's bolt circle around each joint
+    axis of the model, parallel to it, through the plate that mates there. A probe of the hole's
+    diameter less 2 x COAXIAL_MM must pass along every bolt axis without touching the part, so
+    each hole is open and coaxial with its bolt within COAXIAL_MM."""
+    problems = []
+    for body in bodies:
+        link = body.link
+        driving = next(j for j in model.joints if j.child == link)
+        following = next((j for j in model.joints if j.parent == link), None)
+        ends = [(template.output, driving, frames[link])]
+        if following is not None:
+            ends.append((template.housing, following, frames[following.child]))
+        # the segment's direction in the world: from its driving axis to its next axis or foot
+        far = frames[following.child] if following is not None else frames.get(f"{body.limb}/foot")
+        along = frames[link][:3, 0] if far is None else far[:3, 3] - frames[link][:3, 3]
+        for interface, joint, frame in ends:
+            axis = frame[:3, :3] @ np.asarray(joint.axis, dtype=float)
+            centre = frame[:3, 3] * 1000
+            if not _bolts_pass(placed[body.name], interface, centre, axis, along):
+                problems.append(
+                    f"{body.name}: the {interface.kind} plate's holes are not coaxial with the "
+                    f"{joint.actuator.model} bolt circle on {joint.name} "
+                    f"({interface.bolt_count} x {interface.bolt_circle_diameter:g} mm, within {COAXIAL_MM:g} mm)"
+                )
+    return problems
+
+
+def _bolts_pass(
+    mesh: trimesh.Trimesh, interface: Interface, centre: np.ndarray, axis: np.ndarray, along: np.ndarray
+) -> bool:
+    """Whether probes along every bolt axis of `interface` around the actuator axis (`centre`
+    in mm, `axis`) miss `mesh` within the plate's reach; the bolt circle's angles count from the
+    segment's direction `along`, either way round (a mirrored leg takes the part turned over)."""
+    first = along - (along @ axis) * axis
+    first /= np.linalg.norm(first)
+    second = np.cross(axis, first)
+    probe = interface.bolt_hole_diameter / 2 - COAXIAL_MM
+    rim = [(probe * np.cos(a), probe * np.sin(a)) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)]
+    reach = 200.0  # mm each side of the actuator's centre: both its faces and the plate
+    for turn in (1.0, -1.0):
+        origins = []
+        for x, z in bolt_positions(interface, 0.0):
+            bolt = centre + x * first + turn * z * second
+            for u, v in [(0.0, 0.0), *rim]:
+                origins.append(bolt + u * first + v * second - reach * axis)
+        origins_ = np.array(origins)
+        directions = np.tile(axis, (len(origins_), 1))
+        hits, rays, _ = mesh.ray.intersects_location(origins_, directions)
+        if not len(hits) or np.all(np.einsum("ij,j->i", hits - origins_[rays], axis) > 2 * reach):
+            return True
+    return False
 
 
 def _neighbours(model: RobotModel) -> list[tuple[str, str]]:

@@ -104,14 +104,14 @@ def writing(project_path: Path | None, wait: bool) -> Iterator[Any]:
             ) from None
 
 
-def parse_params(pairs: list[str] | None) -> dict[str, str]:
+def parse_params(pairs: list[str] | None, option: str = "--param") -> dict[str, str]:
     params: dict[str, str] = {}
     for pair in pairs or []:
         name, sep, value = pair.partition("=")
         if not sep or not name.strip():
-            raise InvalidDesign(f"--param {pair!r}: expected NAME=VALUE")
+            raise InvalidDesign(f"{option} {pair!r}: expected NAME=VALUE")
         if name.strip() in params:
-            raise InvalidDesign(f"--param {name.strip()} is given twice: expected each parameter once")
+            raise InvalidDesign(f"{option} {name.strip()} is given twice: expected each once")
         params[name.strip()] = value.strip()
     return params
 
@@ -278,6 +278,8 @@ def design_show(
                 "status_reason": row.status_reason,
                 "params": row.params,
                 "as_built": row.as_built,
+                "as_built_settings": row.as_built_settings,
+                "segment_masses": row.segment_masses,
                 "predicted_objective": row.predicted_objective,
                 "proposer": row.proposer,
                 "episodes": n_episodes,
@@ -303,6 +305,11 @@ def design_show(
             cells += [built.display()[i][1], f"{built.values[i]:.6g}"]
         table.add_row(*cells)
     out.print(table)
+    for target, value in sorted(row.as_built_settings.items()):
+        unit = "m" if target.endswith(".length") else "rad"
+        out.print(f"as built, measured on its own: {target} = {value:.6g} {unit}")
+    for link, record in sorted(row.segment_masses.items()):
+        out.print(f"segment mass: {link} = {record['kg']:.3f} kg ({record['source']})")
     out.print(f"{n_episodes} training episodes; best evaluation: {headline(evaluation)}")
 
 
@@ -334,25 +341,50 @@ def design_abandon(
 def design_as_built(
     design_id: Annotated[int, typer.Argument(help="Design id.")],
     param: ParamOption = None,
+    single: Annotated[
+        Optional[list[str]],
+        typer.Option(
+            "--set",
+            help="TARGET=VALUE: one length or offset measured on its own, e.g. leg1/upper.length=0.251 (m, rad).",
+        ),
+    ] = None,
+    mass: Annotated[
+        Optional[list[str]],
+        typer.Option("--mass", help="LINK=KG: a fabricated segment weighed as built, e.g. leg1/upper=0.41."),
+    ] = None,
     force: Annotated[bool, typer.Option(help="Accept values beyond the as-built tolerance.")] = False,
     project: ProjectOption = None,
     wait: WaitOption = False,
 ) -> None:
-    """Record the measured dimensions of a built prototype; the learner and the simulation use
-    them for this design from now on."""
-    from coadapt_lab.ingest import check_as_built
+    """Record what a built prototype measures: a parameter as a whole (--param), one leg's
+    length or offset on its own (--set), a segment's weight (--mass). The simulation builds the
+    prototype from the record from now on; the learner sees its design vector (each parameter the
+    mean of what its legs measure). Values recorded before and not measured again stay."""
+    from coadapt_lab.as_built import updated_record
     from coadapt_lab.recording import refresh_proposals
 
     with writing(project, wait) as opened:
         row = opened.store.design(design_id)
-        if not param:
-            raise InvalidDesign("design as-built: give the measured values with --param NAME=VALUE")
-        measured = check_as_built(opened, row, parse_params(param), force)  # type: ignore[arg-type]
+        if not (param or single or mass):
+            raise InvalidDesign("design as-built: give what was measured with --param, --set or --mass")
+        record = updated_record(
+            opened,
+            row,
+            parse_params(param),
+            parse_params(single, "--set"),
+            parse_params(mass, "--mass"),
+            force,
+        )
         with opened.store.db.atomic():
-            opened.store.set_as_built(design_id, measured)
-            opened.store.log_event("design as-built", f"{row.label} measured", {"as_built": measured})
+            opened.store.set_as_built(design_id, record.params, record.settings)
+            opened.store.set_segment_masses(design_id, record.masses)
+            opened.store.log_event(
+                "design as-built",
+                f"{row.label} measured",
+                {"as_built": record.params, "settings": record.settings, "segment_masses": record.masses},
+            )
         refresh_proposals(opened)
-    out.print(f"{row.label}: as-built dimensions recorded")
+    out.print(f"{row.label}: as-built record updated")
 
 
 @contextmanager
@@ -550,19 +582,22 @@ def export_parts(
     ] = None,
     project: ProjectOption = None,
     as_json: JsonOption = False,
+    wait: WaitOption = False,
 ) -> None:
     """Write fabrication meshes (mm) for every fabricated segment, the bill of materials
-    (bom.csv, bom.md, bom.json) and assembly.glb, after checking that the parts go together."""
-    from coadapt_lab.fabricate import SegmentTemplate, write_parts
-    from coadapt_lab.project import open_project
+    (bom.csv, bom.md, bom.json) and assembly.glb, after checking that the parts go together.
+    The segments' masses as exported go into the design's model (until they are weighed)."""
+    from coadapt_lab.as_built import record_exported_masses
+    from coadapt_lab.fabricate import SegmentTemplate, segment_masses, write_parts
 
-    with open_project(project) as opened:
+    with writing(project, wait) as opened:
         row = opened.store.design_or_current(design_id)
         design = opened.design_space.from_mapping(row.params)
         folder = out_dir or opened.parts_dir / row.label
-        _, bom = write_parts(
+        parts, bom = write_parts(
             design, row.label, opened.config.project.robot, folder, fmt, mode, SegmentTemplate.load(template)
         )
+        record_exported_masses(opened, row, segment_masses(parts), mode)
     too_big = sorted({r["part"] for r in bom["printed"] if not r["fits_bed"]})
     if too_big:
         err.print(f"warning: {', '.join(too_big)} do not fit the printer bed; try --mode tube")
@@ -865,7 +900,7 @@ def episode_from_csv_command(
     with open_project(project) as opened:
         row = opened.store.design_or_current(design)
         robot = opened.config.project.robot
-        model = RobotModel(opened.design_space.from_mapping(row.effective_params), robot)
+        model = RobotModel(opened.built_design(row), robot)
         hz = opened.config.sim.control_hz
         episode = episode_from_csv(csv_path, model, hz, opened.config.task, terminated)
     write_episode_file(out_path, episode, csv_metadata(robot, row.id, csv_path), hz, with_rewards=False)

@@ -47,11 +47,23 @@ class Parameter:
 
 
 @dataclass(frozen=True)
+class Build:
+    """What a built prototype was measured to be beyond its design vector (`design as-built`,
+    `export-parts`): single targets measured one by one (the two legs of a mirrored pair may
+    differ), and the masses of its fabricated segments."""
+
+    settings: tuple[tuple[str, str, float], ...] = ()  # (link or joint, "length"/"offset", m or rad)
+    segment_masses: tuple[tuple[str, float], ...] = ()  # (fabricated link, kg)
+
+
+@dataclass(frozen=True)
 class Design:
-    """A validated design vector; `values` is in SI units in the space's parameter order."""
+    """A validated design vector; `values` is in SI units in the space's parameter order;
+    `build` what its prototype was measured to be beyond them."""
 
     space: DesignSpace
     values: tuple[float, ...]
+    build: Build = Build()
 
     @property
     def vector(self) -> np.ndarray:
@@ -67,11 +79,16 @@ class Design:
     def settings(self) -> dict[tuple[str, str], float]:
         """(link or joint, "length" or "offset") -> value in m or rad: what the design sets on the
         robot (a factor times its scale)."""
-        return {
+        settings = {
             (target.element, target.attribute): value * target.scale
             for targets, value in zip(self.space.targets, self.values)
             for target in targets
         }
+        settings.update({(element, attribute): value for element, attribute, value in self.build.settings})
+        return settings
+
+    def with_build(self, build: Build) -> Design:
+        return Design(self.space, self.values, build)
 
     def display(self) -> list[tuple[str, str]]:
         return [(p.name, p.display(v)) for p, v in zip(self.space.parameters, self.values)]

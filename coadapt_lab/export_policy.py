@@ -109,7 +109,7 @@ def export_design_policy(
     )
     if found is not None:
         agent.load_state_dict(found[1])
-    design = space.from_mapping(row.effective_params)
+    design = project.built_design(row)
     model = RobotModel(design, config.project.robot)
     actor = (agent.population if population else agent.individual).actor
     control_hz = config.sim.control_hz

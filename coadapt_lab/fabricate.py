@@ -83,6 +83,7 @@ class Interface:
     counterbore_depth: float
     screw: str
     screw_length: float
+    screw_mass: float  # g, one screw
 
     @classmethod
     def read(cls, path: Path, raw: dict[str, Any], kind: str) -> Interface:
@@ -91,6 +92,7 @@ class Interface:
             kind, t.text("source"), t.number("plate_diameter"), t.number("thickness"),
             t.number("bolt_count", integer=True), t.number("bolt_circle_diameter"), t.number("bolt_hole_diameter"),
             t.number("counterbore_diameter"), t.number("counterbore_depth"), t.text("screw"), t.number("screw_length"),
+            t.number("screw_mass"),
         )  # fmt: skip
         if interface.bolt_circle_diameter + interface.counterbore_diameter >= interface.plate_diameter:
             raise t.fail("bolt_circle_diameter", "a bolt circle whose counterbores fit inside plate_diameter")
@@ -116,7 +118,9 @@ class SegmentTemplate:
     retention: str
     set_screw: str
     set_screw_hole: float
+    set_screw_mass: float  # g
     pin_diameter: float
+    pin_mass: float  # g
     glue_gap: float
     print_material: str
     print_density: float
@@ -152,7 +156,9 @@ class SegmentTemplate:
             retention=tube.text("retention", RETENTIONS),
             set_screw=tube.text("set_screw"),
             set_screw_hole=tube.number("set_screw_hole"),
+            set_screw_mass=tube.number("set_screw_mass"),
             pin_diameter=tube.number("pin_diameter"),
+            pin_mass=tube.number("pin_mass"),
             glue_gap=tube.number("glue_gap"),
             print_material=printing.text("material"),
             print_density=printing.number("density"),
@@ -192,11 +198,11 @@ class Part:
     meshes: dict[str, trimesh.Trimesh]  # file stem -> mesh (one for solid, two for tube mode)
     cut_length: float | None  # mm of tube stock (tube mode)
     tube_span: tuple[float, float] | None  # mm, x of the tube's two ends in the segment (tube mode)
-    mass: float  # kg, per segment, from the meshes' volumes (and the stock tube's)
+    mass: float  # kg, per segment as assembled: printed meshes' volumes, the stock tube, the fasteners
     overall_length: float  # mm, along the segment axis
     geometry: SegmentGeometry
     links: tuple[str, ...]  # the robot's links this part is
-    fasteners: tuple[tuple[str, float, int], ...]  # (screw, length mm or 0, count) per segment
+    fasteners: tuple[tuple[str, float, int, float], ...]  # (screw, length mm or 0, count, g each) per segment
 
     def fits_bed(self, bed: tuple[float, float, float]) -> bool:
         return all(_fits(mesh, bed) for mesh in self.meshes.values())
@@ -354,6 +360,16 @@ def segment_geometry(model: RobotModel, link: str) -> SegmentGeometry:
     )
 
 
+def _screws(interface: Interface) -> tuple[str, float, int, float]:
+    return (interface.screw, interface.screw_length, interface.bolt_count, interface.screw_mass)
+
+
+def segment_masses(parts: list[Part]) -> dict[str, float]:
+    """Fabricated link -> kg of its segment as assembled (the model takes it, `design as-built
+    --mass` replaces it with a weighed one)."""
+    return {link: p.mass for p in parts for link in p.links}
+
+
 def design_parts(design: Design, robot: str, template: SegmentTemplate, mode: str) -> list[Part]:
     """One Part per distinct fabricated link (robot.toml `fabricated = true`): the same link of
     the limbs of one group (a left/right pair) is the same part (a mirrored leg takes it turned
@@ -375,11 +391,9 @@ def design_parts(design: Design, robot: str, template: SegmentTemplate, mode: st
     for (pair, segment), links in same_part.items():
         g = segment_geometry(model, links[0])
         name, n = f"{pair}-{segment}", len(links)
-        fasteners = [(template.output.screw, template.output.screw_length, template.output.bolt_count)]
+        fasteners = [_screws(template.output)]
         if not g.foot_radius:
-            fasteners.append(
-                (template.housing.screw, template.housing.screw_length, template.housing.bolt_count)
-            )
+            fasteners.append(_screws(template.housing))
         if mode == "solid":
             mesh = solid_segment(template, g)
             meshes = {f"{name}-x{n}": mesh}
@@ -398,9 +412,12 @@ def design_parts(design: Design, robot: str, template: SegmentTemplate, mode: st
             mass = (proximal.volume + distal.volume) * 1e-9 * template.print_density
             mass += tube_volume * 1e-9 * template.tube_density
             if template.retention == "set-screw":
-                fasteners.append((template.set_screw, 0.0, 2))
+                fasteners.append((template.set_screw, 0.0, 2, template.set_screw_mass))
             elif template.retention == "pin":
-                fasteners.append((f"{template.pin_diameter:g} mm dowel pin through the tube", 0.0, 2))
+                fasteners.append(
+                    (f"{template.pin_diameter:g} mm dowel pin through the tube", 0.0, 2, template.pin_mass)
+                )
+        mass += sum(count * grams for _, _, count, grams in fasteners) * 1e-3
         far = g.foot_radius or template.housing.plate_diameter / 2
         overall = g.length + template.output.plate_diameter / 2 + far
         parts.append(
@@ -456,7 +473,7 @@ def bill_of_materials(
     ]
     fasteners: dict[tuple[str, float], int] = {}
     for p in parts:
-        for item, length, count in p.fasteners:
+        for item, length, count, _ in p.fasteners:
             fasteners[(item, length)] = fasteners.get((item, length), 0) + count * p.quantity
     offsets = [
         {
@@ -571,7 +588,7 @@ def _bom_md(bom: dict[str, Any], label: str, template: SegmentTemplate) -> bytes
     lines = [
         f"# Parts for {label} ({bom['mode']} mode)",
         "",
-        "Millimetres; masses from the meshes' volumes.",
+        "Millimetres. Masses: printed parts from their meshes' volumes, tube from its stock, screws and pins from the template.",
         "",
     ]
     lines += [
@@ -647,7 +664,7 @@ def write_parts(
     parts = design_parts(design, robot, template, mode)
     model = RobotModel(design, robot)
     bom = bill_of_materials(parts, template, model, mode)
-    bom["assembly_problems"] = assembly_problems(model, parts)
+    bom["assembly_problems"] = assembly_problems(model, parts, template)
     files = {
         f"{stem}.{fmt}": _mesh_bytes(mesh, fmt) for p in parts for stem, mesh in sorted(p.meshes.items())
     }

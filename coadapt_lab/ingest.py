@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from coadapt_lab.as_built import beyond_tolerance, check_as_built
 from coadapt_lab.episode_file import EpisodeLayout, read_episode_file, write_episode_file
 from coadapt_lab.episodes import Episode
 from coadapt_lab.errors import AdapterError, InvalidDesign, InvalidEpisode, LabError, write_failure
@@ -96,36 +97,6 @@ def store_episode(
             {"steps": episode.n_steps, "return": episode.episode_return},
         )
     return episode_id
-
-
-# as built -----------------------------------------------------------------------------------
-def check_as_built(
-    project: Project, row: DesignRow, measured: dict[str, float], force: bool
-) -> dict[str, float]:
-    """The measured design, validated and within the configured tolerance of the proposal."""
-    space = project.design_space
-    design = space.from_mapping(measured, base=space.from_mapping(row.params)).as_dict()
-    off = None if force else beyond_tolerance(project, row.params, design)
-    if off:
-        raise InvalidDesign(f"{off} from {row.label}'s proposal; use --force if it really was built so")
-    return design
-
-
-def beyond_tolerance(project: Project, reference: dict[str, float], measured: dict[str, float]) -> str | None:
-    """Why `measured` is not the design `reference` within ingest.as_built_tolerance_m / _rad
-    (lengths in m, factors of a length by their scale, angles in rad), or None."""
-    ingest = project.config.ingest
-    space = project.design_space
-    for p, targets in zip(space.parameters, space.targets):
-        angle = p.unit == "rad"
-        tolerance = ingest.as_built_tolerance_rad if angle else ingest.as_built_tolerance_m / targets[0].scale
-        difference = abs(measured[p.name] - reference[p.name])
-        if difference > tolerance + 1e-12:
-            return (
-                f"{p.name} = {measured[p.name]:g} {p.unit} differs by {difference:g} "
-                f"(ingest.as_built_tolerance_{'rad' if angle else 'm'}: expected within {tolerance:g} {p.unit})"
-            )
-    return None
 
 
 # from files ---------------------------------------------------------------------------------
@@ -379,7 +350,7 @@ def _mounted(project: Project, adapter: Any) -> tuple[DesignRow, Learner]:
             f"expected {layout.n_obs} and {layout.n_act} for robot {layout.robot}"
         )
     # a simulation builds the design; a robot's adapter learns its limits and stand pose from it
-    adapter.mount(project.design_space.from_mapping(row.effective_params))
+    adapter.mount(project.built_design(row))
     return row, Learner.open(project)
 
 
@@ -483,7 +454,7 @@ def write_template(project: Project, path: Path, n_steps: int = 20) -> None:
 
     row = project.store.current_design()
     space = project.design_space
-    design = space.from_mapping(row.effective_params) if row else space.original()
+    design = project.built_design(row) if row else space.original()
     robot = project.config.project.robot
     simulation = adapter_name_for(None, robot)
     adapter = open_adapter(simulation, robot, replace(project.config.sim, episode_steps=n_steps))

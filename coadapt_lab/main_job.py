@@ -15,8 +15,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from coadapt_lab.adapters.registry import adapter_name_for, open_adapter
+from coadapt_lab.as_built import record_exported_masses
 from coadapt_lab.errors import AdapterError
-from coadapt_lab.fabricate import write_parts
+from coadapt_lab.fabricate import segment_masses, write_parts
 from coadapt_lab.ingest import run_trials
 from coadapt_lab.project import Project
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
@@ -75,10 +76,13 @@ def run_coadaptation(
                     record_proposals(project)
             say(f"{row.label}: {row.origin} ({row.proposer.get('strategy', row.origin)})")
             parts_dir = project.parts_dir / row.label
-            if project.description.fabricated and not parts_dir.is_dir():
-                write_parts(
+            # the parts first: the model of the design takes their masses
+            if project.description.fabricated and not (parts_dir.is_dir() and row.segment_masses):
+                parts, _ = write_parts(
                     project.design_space.from_mapping(row.params), row.label, config.project.robot, parts_dir
                 )
+                record_exported_masses(project, row, segment_masses(parts), "solid")
+                row = project.store.design(row.id)
             done = project.store.counts().get(row.id, (0, 0, None))[0]
             remaining = episode_budget(row.origin, config.schedule) - done
             trials = run_trials(

@@ -19,7 +19,7 @@ from typing import Any
 
 from coadapt_lab import __version__
 from coadapt_lab.config import Config, make_config, read_config, to_toml, with_settings
-from coadapt_lab.designs import DesignSpace
+from coadapt_lab.designs import Build, Design, DesignSpace
 from coadapt_lab.errors import (
     LabError,
     ProjectExists,
@@ -31,7 +31,7 @@ from coadapt_lab.errors import (
 from coadapt_lab.files import atomic_write_bytes, staged_directory
 from coadapt_lab.propose.schedule import episode_budget
 from coadapt_lab.robot_description import RobotDescription, robot_description
-from coadapt_lab.store import Store
+from coadapt_lab.store import DesignRow, Store
 
 log = logging.getLogger("coadapt_lab")
 
@@ -85,6 +85,17 @@ class Project:
     @property
     def description(self) -> RobotDescription:
         return robot_description(self.config.project.robot)
+
+    def built_design(self, row: DesignRow) -> Design:
+        """The design as its prototype is: the measured vector where one was recorded, else the
+        proposal, with the single targets measured apart and the segments' recorded masses."""
+        settings = []
+        for target, value in sorted(row.as_built_settings.items()):  # "leg1/upper.length"
+            element, _, attribute = target.rpartition(".")
+            settings.append((element, attribute, float(value)))
+        masses = tuple((link, float(record["kg"])) for link, record in sorted(row.segment_masses.items()))
+        build = Build(settings=tuple(settings), segment_masses=masses)
+        return self.design_space.from_mapping(row.effective_params).with_build(build)
 
     # paths -------------------------------------------------------------------------------
     @property

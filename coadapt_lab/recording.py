@@ -78,7 +78,7 @@ def record_episode(project: Any, episode_id: int, design_id: int, episode: Episo
     path = episode_path(project.recordings_dir, design_id, episode_id)
     try:
         row = project.store.design(design_id)
-        design = project.design_space.from_mapping(row.effective_params)
+        design = project.built_design(row)
         names = RobotNames(RobotModel(design, project.config.project.robot))
         label = f"{design_label(design_id)}/{episode_label(episode_id)}"
         with _Writer(path, application_id(project.root), label, episode_blueprint(names)) as rec:
@@ -443,9 +443,7 @@ def record_comparison(project: Any, design_ids: tuple[int, int]) -> Path:
         lines.append("| episode | " + " | ".join(episode_label(e) for _, _, e in episodes) + " |")
         rec.log("designs", rr.TextDocument("\n".join(lines), media_type="text/markdown"), static=True)
         for i, ((row, episode, _), colour) in enumerate(zip(episodes, ((230, 126, 34), (52, 120, 220)))):
-            model = RobotModel(
-                project.design_space.from_mapping(row.effective_params), project.config.project.robot
-            )
+            model = RobotModel(project.built_design(row), project.config.project.robot)
             states, actions = _timelines(episode.n_steps, float(episode.metadata.get("control_hz", 20.0)))
             _log_body(rec, RobotNames(model, world=f"world/{row.label}"), episode, states, offset_y=-1.0 * i)
             rec.log(

@@ -254,6 +254,14 @@ def _markdown(
         "",
         "Values are the prototype as measured where one was recorded (as built), else the proposal.",
     ]
+    singles = [
+        f"- {row.label}: "
+        + ", ".join(f"{target} = {value:.4g}" for target, value in sorted(row.as_built_settings.items()))
+        for row in tested
+        if row.as_built_settings
+    ]
+    if singles:
+        lines += ["", "Measured leg by leg (m, rad; the values above are each pair's mean):", "", *singles]
     dropped = [row for row in project.store.designs() if row.status in ("infeasible", "abandoned")]
     if dropped:
         lines += [

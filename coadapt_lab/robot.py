@@ -215,6 +215,17 @@ class RobotModel:
             return (self._along(link, part.at), *part.origin[1:])
         return part.origin
 
+    def _segment_scale(self, spec: LinkSpec, length: float) -> dict[int, float]:
+        """id(part) -> factor on its mass, where the build records the mass of this fabricated
+        segment: the segment's own parts (neither an actuator nor the foot) are scaled together
+        to it, so their distribution along the segment stays the description's."""
+        recorded = dict(self.design.build.segment_masses).get(spec.name)
+        if recorded is None:
+            return {}
+        own = [p for p in spec.parts if p.actuator is None and p.name != "foot" and p.shape != "capsule"]
+        modelled = sum(_part_mass(part, length) for part in own)
+        return {id(part): recorded / modelled for part in own}
+
     def _contact_points(self) -> dict[str, tuple[str, tuple[float, float, float], float]]:
         """Frame name (`legN/foot`) -> (link, centre in the link frame, radius) of every part the
         description names `foot`."""
@@ -228,6 +239,7 @@ class RobotModel:
 
     def _link(self, spec: LinkSpec) -> Link:
         length = self.lengths.get(spec.name, 0.0)
+        segment_scale = self._segment_scale(spec, length)
         shapes: list[Shape] = []
         masses: list[tuple[float, np.ndarray, np.ndarray]] = []
         for part in spec.parts:
@@ -238,7 +250,7 @@ class RobotModel:
                 masses += capsule_masses
                 continue
             origin = self._part_origin(spec.name, part)
-            mass = _part_mass(part, length)
+            mass = _part_mass(part, length) * segment_scale.get(id(part), 1.0)
             masses.append((mass, np.array(origin), _part_inertia(part, mass, length)))
             if part.visible or part.collides:
                 size = (part.size[0], length) if part.shape == "tube" else part.size

@@ -138,6 +138,15 @@ def m003_quarantine(db: sqlite_utils.Database) -> None:
     )
 
 
+@migrations()
+def m004_build_records(db: sqlite_utils.Database) -> None:
+    """What a prototype was measured to be beyond its design vector: single targets measured one
+    by one (`design as-built --set`), and its segments' masses, from the exported parts or
+    weighed (`design as-built --mass`)."""
+    db["designs"].add_column("as_built_settings", str)  # JSON {"leg1/upper.length": m, ...}
+    db["designs"].add_column("segment_masses", str)  # JSON {"leg1/upper": {"kg": ..., "source": ...}}
+
+
 SCHEMA_VERSION = len(migrations._migrations)
 
 
@@ -156,6 +165,10 @@ class DesignRow:
     predicted_objective: float | None
     proposer: dict[str, Any]
     as_built: dict[str, float] | None
+    # single targets as measured ("leg1/upper.length" -> m or rad), where they differ from their
+    # parameter's value in `as_built`
+    as_built_settings: dict[str, float]
+    segment_masses: dict[str, dict[str, Any]]  # fabricated link -> {"kg": mass, "source": whence}
 
     @property
     def label(self) -> str:
@@ -209,6 +222,8 @@ def _design_row(row: dict[str, Any]) -> DesignRow:
         predicted_objective=row["predicted_objective"],
         proposer=json.loads(row["proposer"] or "{}"),
         as_built=json.loads(row["as_built"]) if row["as_built"] else None,
+        as_built_settings=json.loads(row["as_built_settings"] or "{}"),
+        segment_masses=json.loads(row["segment_masses"] or "{}"),
     )
 
 
@@ -302,9 +317,17 @@ class Store:
         self.design(design_id)
         self.db.table("designs").update(design_id, {"status": status, "status_reason": reason})
 
-    def set_as_built(self, design_id: int, params: dict[str, float]) -> None:
+    def set_as_built(
+        self, design_id: int, params: dict[str, float], settings: dict[str, float] | None = None
+    ) -> None:
+        """The prototype's measured design vector, and the single targets measured apart from it."""
         self.design(design_id)
-        self.db.table("designs").update(design_id, {"as_built": json.dumps(params)})
+        record = {"as_built": json.dumps(params), "as_built_settings": json.dumps(settings or {})}
+        self.db.table("designs").update(design_id, record)
+
+    def set_segment_masses(self, design_id: int, masses: dict[str, dict[str, Any]]) -> None:
+        self.design(design_id)
+        self.db.table("designs").update(design_id, {"segment_masses": json.dumps(masses)})
 
     # episodes ------------------------------------------------------------------------------
     def episode_with_hash(self, sha256: str) -> tuple[int, bool] | None:

@@ -7,6 +7,7 @@ byte-identical output; clean refusals."""
 import hashlib
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -48,7 +49,9 @@ def test_every_mesh_is_one_closed_body_spanning_the_simulated_link_length(space,
                 mesh.bounds[0, 0] + TEMPLATE.output.plate_diameter / 2
             )
             assert abs(axis_to_axis - simulated) < 0.05
-            assert mesh.volume * 1e-9 * TEMPLATE.print_density == pytest.approx(part.mass, rel=1e-9)
+            screws = sum(count * grams for _, _, count, grams in part.fasteners) * 1e-3
+            assert 0.003 < screws < 0.01  # kg: 4 screws per plate, about 1 g each, the foot has none
+            assert mesh.volume * 1e-9 * TEMPLATE.print_density + screws == pytest.approx(part.mass, rel=1e-9)
         else:
             assert part.cut_length > 0 and part.tube_span[1] - part.tube_span[0] == pytest.approx(
                 part.cut_length
@@ -138,7 +141,15 @@ def test_the_assembly_check_passes_on_the_stock_design_and_names_the_parts_of_a_
     space, tmp_path, monkeypatch
 ):
     stock = space.original()
-    assert assembly_problems(RobotModel(stock), design_parts(stock, "daisy", TEMPLATE, "solid")) == []
+    parts = design_parts(stock, "daisy", TEMPLATE, "solid")
+    assert assembly_problems(RobotModel(stock), parts, TEMPLATE) == []
+    # a front-upper printed 0.3 mm long at its output end: its holes miss the actuators' bolts
+    shifted = {stem: mesh.copy().apply_translation([0.3, 0, 0]) for stem, mesh in parts[0].meshes.items()}
+    off = assembly_problems(RobotModel(stock), [replace(parts[0], meshes=shifted), *parts[1:]], TEMPLATE)
+    assert off and all("(front-upper)" in p and "not coaxial" in p for p in off)
+    assert any(
+        "leg2/upper (front-upper): the output plate's holes" in p and "leg2/shoulder" in p for p in off
+    )
     # a data-only variant of Daisy with the left middle leg mounted 20 degrees from the front one
     text = (
         (data_root() / "hardware" / "daisy" / "robot.toml")
@@ -152,7 +163,7 @@ def test_the_assembly_check_passes_on_the_stock_design_and_names_the_parts_of_a_
     monkeypatch.setenv("COADAPT_LAB_ROBOTS", str(tmp_path))
     crowded = DesignSpace.for_robot("crowded").original()
     problems = assembly_problems(
-        RobotModel(crowded, "crowded"), design_parts(crowded, "crowded", TEMPLATE, "solid")
+        RobotModel(crowded, "crowded"), design_parts(crowded, "crowded", TEMPLATE, "solid"), TEMPLATE
     )
     assert problems and all("leg1" in p and "leg3" in p for p in problems)
     assert any("leg1/lower (front-lower) hits leg3/lower (middle-lower)" in p for p in problems)

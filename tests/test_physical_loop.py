@@ -281,6 +281,7 @@ def test_a_bad_csv_is_one_line_naming_the_row_and_column_and_writes_nothing(lab,
 def test_the_report_lists_infeasible_designs_with_reasons_and_marks_as_built_values(lab, tmp_path):
     root, episode = lab
     assert run_cli("design", "as-built", "1", "--param=front_upper=0.33", "-p", str(root)).returncode == 0
+    assert run_cli("design", "as-built", "1", "--set=leg4/lower.length=0.322", "-p", str(root)).returncode == 0
     assert (
         run_cli(
             "ingest-episodes", str(_write(tmp_path / "e.npz", episode)), "-p", str(root), "--no-train"
@@ -298,7 +299,8 @@ def test_the_report_lists_infeasible_designs_with_reasons_and_marks_as_built_val
     text = (tmp_path / "report" / "report.md").read_text()
     assert "| design-0002 | infeasible | elbow hits chassis |" in text
     row = next(line for line in text.splitlines() if line.startswith("| design-0001"))
-    assert "| as built |" in row and "330.0 mm" in row
+    assert "| as built |" in row and "330.0 mm" in row and "323.5 mm" in row  # middle_lower's mean
+    assert "- design-0001: leg3/lower.length = 0.325, leg4/lower.length = 0.322" in text
 
 
 def test_training_on_an_imported_file_reports_its_updates_as_they_go(lab, tmp_path):

@@ -37,6 +37,7 @@ def test_reopening_does_not_reapply_migrations(tmp_path):
         "m001_initial_schema",
         "m002_walk_summary",
         "m003_quarantine",
+        "m004_build_records",
     ]
 
 

@@ -80,7 +80,7 @@ class PyBulletSimAdapter:
     # lifecycle ---------------------------------------------------------------------------
     def mount(self, design: Design) -> None:
         """Build the design's body (validated again here: a bad design never reaches physics)."""
-        design = self.design_space.validate(design.values)
+        design = self.design_space.validate(design.values).with_build(design.build)
         self.model = RobotModel(design, self.robot)
         self.actuators = PositionActuators.of(self.model)
         if self._client is None:
