@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from itertools import combinations
 
+import manifold3d
 import numpy as np
 import trimesh
 
@@ -98,14 +99,31 @@ def _placed(body: Body, frames: dict[str, np.ndarray]) -> trimesh.Trimesh:
     return body.mesh.copy().apply_transform(transform)
 
 
-def _overlap(a: trimesh.Trimesh, b: trimesh.Trimesh) -> float:
-    """mm^3 two closed meshes share (0 unless their boxes overlap)."""
-    low, high = np.maximum(a.bounds[0], b.bounds[0]), np.minimum(a.bounds[1], b.bounds[1])
-    if np.any(high <= low):
-        return 0.0
-    both = trimesh.boolean.intersection([a, b], engine="manifold")
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return float(both.volume) if len(both.faces) else 0.0
+class _Solids:
+    """Placed meshes as manifold3d solids, each converted once: the checks intersect every body
+    with many others (trimesh's boolean converts and validates both meshes on every call)."""
+
+    def __init__(self) -> None:
+        self._solids: dict[str, manifold3d.Manifold] = {}
+
+    def overlap(self, a: str, b: str, meshes: dict[str, trimesh.Trimesh]) -> float:
+        """mm^3 the closed meshes named `a` and `b` share (0 unless their boxes overlap)."""
+        low = np.maximum(meshes[a].bounds[0], meshes[b].bounds[0])
+        high = np.minimum(meshes[a].bounds[1], meshes[b].bounds[1])
+        if np.any(high <= low):
+            return 0.0
+        return float((self._solid(a, meshes) ^ self._solid(b, meshes)).volume())
+
+    def _solid(self, name: str, meshes: dict[str, trimesh.Trimesh]) -> manifold3d.Manifold:
+        if name not in self._solids:
+            mesh = meshes[name]
+            self._solids[name] = manifold3d.Manifold(
+                manifold3d.Mesh(
+                    vert_properties=np.asarray(mesh.vertices, dtype=np.float32),
+                    tri_verts=np.asarray(mesh.faces, dtype=np.uint32),
+                )
+            )
+        return self._solids[name]
 
 
 def assembly_problems(
@@ -117,13 +135,14 @@ def assembly_problems(
     problems = []
     standing = model.forward_kinematics(model.stand_pose)
     placed = {b.name: _placed(b, standing) for b in parts_ + actuators}
+    solids = _Solids()
     for a, b in combinations(parts_, 2):
-        volume = _overlap(placed[a.name], placed[b.name])
+        volume = solids.overlap(a.name, b.name, placed)
         if volume > OVERLAP_MM3:
             problems.append(f"{a.name} and {b.name} intersect standing ({volume:.0f} mm³)")
     for part in parts_:
         for actuator in actuators:
-            volume = _overlap(placed[part.name], placed[actuator.name])
+            volume = solids.overlap(part.name, actuator.name, placed)
             if volume > OVERLAP_MM3:
                 problems.append(f"{part.name} cuts into {actuator.name} standing ({volume:.0f} mm³)")
     problems += _neighbour_collisions(model, parts_, actuators, n_poses, seed)
@@ -198,6 +217,13 @@ def _neighbours(model: RobotModel) -> list[tuple[str, str]]:
     return [(a, b) for a, b in zip(order, order[1:] + order[:1]) if a != b]
 
 
+def _world_box(body: Body, frames: dict[str, np.ndarray]) -> np.ndarray:
+    """(2, 3) mm: a box around `body` in the world, from its own box's corners (never smaller)."""
+    transform = frames[body.link]
+    corners = trimesh.bounds.corners(body.mesh.bounds) @ transform[:3, :3].T + transform[:3, 3] * 1000
+    return np.array([corners.min(axis=0), corners.max(axis=0)])
+
+
 def _neighbour_collisions(
     model: RobotModel, parts: list[Body], actuators: list[Body], n_poses: int, seed: int
 ) -> list[str]:
@@ -211,11 +237,17 @@ def _neighbour_collisions(
         for _ in range(n_poses):
             q = rng.uniform(low, high)
             frames = model.forward_kinematics(q)
+            boxes = {b.name: _world_box(b, frames) for b in mine + theirs}
+            placed: dict[str, trimesh.Trimesh] = {}  # only the bodies whose boxes meet another's
+            solids = _Solids()
             for a in mine:
                 for b in theirs:
-                    if (a.name, b.name) in found:
+                    if (a.name, b.name) in found or not _boxes_meet(boxes[a.name], boxes[b.name]):
                         continue
-                    volume = _overlap(_placed(a, frames), _placed(b, frames))
+                    for body in (a, b):
+                        if body.name not in placed:
+                            placed[body.name] = _placed(body, frames)
+                    volume = solids.overlap(a.name, b.name, placed)
                     if volume > OVERLAP_MM3:
                         pose = ", ".join(
                             f"{n}={v:+.2f}"
@@ -224,6 +256,10 @@ def _neighbour_collisions(
                         )
                         found[(a.name, b.name)] = f"{a.name} hits {b.name} at {pose} rad ({volume:.0f} mm³)"
     return list(found.values())
+
+
+def _boxes_meet(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.all(np.minimum(a[1], b[1]) > np.maximum(a[0], b[0])))
 
 
 def assembly_scene(model: RobotModel, parts: list[Part]) -> trimesh.Scene:

@@ -21,8 +21,12 @@ SMALL_SAC = SACConfig(
 )
 
 
-@pytest.mark.parametrize("compile_update", ["off", "on"])
-@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+# Both update paths in float32, and bfloat16 on the compiled path: bfloat16's autograd path is
+# held to the compiled one at each of 1,000 updates (tests/test_compiled.py), and on a CPU without
+# AMX (where `auto` never picks bfloat16) its emulated learning run alone took 19 minutes.
+@pytest.mark.parametrize(
+    ("precision", "compile_update"), [("float32", "off"), ("float32", "on"), ("bfloat16", "on")]
+)
 def test_sac_learns_pendulum_within_a_small_budget(precision, compile_update):
     torch.manual_seed(0)
     generator = torch.Generator().manual_seed(0)
