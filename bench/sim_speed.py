@@ -1,13 +1,20 @@
 """Control steps per second of each robot's simulation on one core, beside bare PyBullet stepping
-of the same URDF in the same run.
+of the same URDF through the same motion in the same run.
 
-    python bench/sim_speed.py [--steps 4000] [--robots daisy,half-cheetah,walker,hopper]
+    python bench/sim_speed.py [--steps 2000] [--rounds 5] [--robots daisy,half-cheetah,walker,hopper]
 
 The adapter runs a random policy at the robot's own rates (its description's [defaults.sim]).
-Bare PyBullet loads the same URDF the same way and, per control step, applies torques and steps
-the physics as many times, with no actuator model, no observation and no task. Targets: Daisy at
-least 40x real time (800 control steps/s at 20 Hz, issue 3); every adapter at least 0.85 of bare
-PyBullet (issue 14).
+Bare PyBullet steps the same body in the same client through the same motion: from the same start
+states it applies the torques the adapter applied at every physics step and steps, with no
+actuator model, no observation and no task. (The motion matters: a physics step's cost depends on
+the contacts, so a baseline that holds the body still under constant torques measures something
+else.) "bare+read" adds what any explicit actuator model needs on top, reading the joint states
+after every physics step: the most an adapter on PyBullet's Python API can reach. Resets are timed
+in none of them. The rounds alternate the three; figures are medians over rounds (the ratio the
+median of each round's ratio).
+
+Targets: Daisy at least 40x real time (800 control steps/s at 20 Hz, issue 3); every adapter at
+least 0.85 of bare PyBullet (issue 14).
 """
 
 from __future__ import annotations
@@ -21,52 +28,97 @@ from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter, pybullet
 from coadapt_lab.config import make_config
 from coadapt_lab.resources import known_robots
 
+Episode = tuple[int, list[list[list[float]]]]  # reset seed; each control step's physics steps' torques
 
-def adapter_rate(adapter: PyBulletSimAdapter, steps: int) -> float:
+
+def adapter_rate(adapter: PyBulletSimAdapter, steps: int) -> tuple[float, list[Episode]]:
+    """Control steps per second of a random policy, and the torques it applied."""
     rng = np.random.default_rng(0)
-    done = 0
-    started = time.perf_counter()
+    episodes: list[Episode] = []
+    done, elapsed = 0, 0.0
     while done < steps:
         adapter.reset(done)
+        episodes.append((done, []))
         for _ in range(min(adapter.spec.episode_steps, steps - done)):
-            _, info = adapter.step(rng.uniform(-1, 1, adapter.spec.n_act))
+            action = rng.uniform(-1, 1, adapter.spec.n_act)
+            started = time.perf_counter()
+            _, info = adapter.step(action)
+            elapsed += time.perf_counter() - started
             done += 1
             if info["terminated"]:
                 break
-    return done / (time.perf_counter() - started)
+    _record_torques(adapter, episodes, steps)
+    return done / elapsed, episodes
 
 
-def bare_rate(adapter: PyBulletSimAdapter, steps: int) -> float:
-    """The same body in the same client, stepped by PyBullet alone."""
+def _record_torques(adapter: PyBulletSimAdapter, episodes: list[Episode], steps: int) -> None:
+    """Run the episodes again (the simulation is deterministic), this time keeping each physics
+    step's torques: not in the timed run, where recording would cost time."""
+    rng = np.random.default_rng(0)
+    applied: list[list[float]] = []
+    calls = adapter._calls
+
+    def recording(body: int, joints: list[int], mode: int, forces: list[float]) -> None:
+        applied.append(forces)
+        calls.apply_torques(body, joints, mode, forces=forces)
+
+    adapter._calls = calls._replace(apply_torques=recording)
+    for seed, control_steps in episodes:
+        adapter.reset(seed)
+        for _ in range(min(adapter.spec.episode_steps, steps - seed)):
+            _, info = adapter.step(rng.uniform(-1, 1, adapter.spec.n_act))
+            control_steps.append(applied[:])
+            applied.clear()
+            if info["terminated"]:
+                break
+    adapter._calls = calls
+
+
+def bare_rate(adapter: PyBulletSimAdapter, episodes: list[Episode], read_states: bool) -> float:
+    """Control steps per second of PyBullet alone replaying the episodes' torques; with
+    `read_states`, reading the joint states after every physics step too."""
     p, body, joints = adapter._client, adapter._body, adapter._joint_ids
-    adapter.reset(0)
-    torques = (0.2 * adapter.actuators.effort_limit).tolist()
-    started = time.perf_counter()
-    for _ in range(steps):
-        for _ in range(adapter.n_substeps):
-            p.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL, forces=torques)
-            p.stepSimulation()
-    return steps / (time.perf_counter() - started)
+    apply_torques, step_physics, joint_states = p.setJointMotorControlArray, p.stepSimulation, p.getJointStates
+    done, elapsed = 0, 0.0
+    for seed, control_steps in episodes:
+        adapter.reset(seed)
+        started = time.perf_counter()
+        for physics_steps in control_steps:
+            for torques in physics_steps:
+                apply_torques(body, joints, pybullet.TORQUE_CONTROL, forces=torques)
+                step_physics()
+                if read_states:
+                    joint_states(body, joints)
+        elapsed += time.perf_counter() - started
+        done += len(control_steps)
+    return done / elapsed
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--steps", type=int, default=4000)
+    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--robots", default=",".join(known_robots()))
     args = parser.parse_args()
     print(
-        f"{'robot':<14} {'rate':>6} {'adapter steps/s':>16} {'bare steps/s':>13} {'ratio':>6} {'real time':>10}"
+        f"{'robot':<14} {'rate':>6} {'adapter':>8} {'bare':>7} {'bare+read':>10} {'ratio':>6} "
+        f"{'read ceiling':>13} {'real time':>10}   (control steps/s)"
     )
     for robot in args.robots.split(","):
         sim = make_config(robot, 0, "paper").sim
         adapter = PyBulletSimAdapter(sim, robot)
         adapter.mount(adapter.design_space.original())
-        rates = [(adapter_rate(adapter, args.steps), bare_rate(adapter, args.steps)) for _ in range(3)]
-        ours, bare = (float(np.median(column)) for column in zip(*rates))
+        rounds = []
+        for _ in range(args.rounds):
+            ours, episodes = adapter_rate(adapter, args.steps)
+            rounds.append((ours, bare_rate(adapter, episodes, False), bare_rate(adapter, episodes, True)))
         adapter.close()
+        ours, bare, read = (float(np.median(column)) for column in zip(*rounds))
+        ratio = float(np.median([a / b for a, b, _ in rounds]))
+        ceiling = float(np.median([r / b for _, b, r in rounds]))
         print(
-            f"{robot:<14} {sim.control_hz:>4.0f}Hz {ours:>16.0f} {bare:>13.0f} {ours / bare:>6.2f} "
-            f"{ours / sim.control_hz:>9.1f}x"
+            f"{robot:<14} {sim.control_hz:>4.0f}Hz {ours:>8.0f} {bare:>7.0f} {read:>10.0f} {ratio:>6.2f} "
+            f"{ceiling:>13.2f} {ours / sim.control_hz:>9.1f}x"
         )
     print("targets: ratio >= 0.85 for every robot; daisy >= 800 steps/s (40x real time)")
 

@@ -47,30 +47,36 @@ class PositionActuators:
         columns = (self.kp, self.damping, self.effort_limit, self.peak_torque, self.max_speed)
         return tuple(zip(*(column.tolist() for column in columns)))
 
-    # The two methods below run at every physics step of the simulation, joint by joint in plain
-    # Python: for the 3 to 18 joints of a robot that is several times faster than numpy's calls.
-    def torques(self, targets: Iterable[float], joint_states: Iterable[Sequence[float]]) -> list[float]:
-        """Joint torques in N*m for targets (rad) and each joint's state (position in rad, speed in
-        rad/s, anything after), as PyBullet's getJointStates gives them."""
-        out = []
-        for (kp, damping, limit, peak, top), target, (position, velocity, *_) in zip(
-            self._per_joint, targets, joint_states
+    # Runs at every physics step of the simulation, joint by joint in plain Python and in one pass:
+    # for the 3 to 18 joints of a robot that is several times faster than numpy's calls.
+    def follow(
+        self,
+        targets: Iterable[float],
+        commanded: Iterable[float],
+        joint_states: Iterable[Sequence[float]],
+        dt: float,
+    ) -> tuple[list[float], list[float]]:
+        """One physics step of the controllers: each joint's target moved from `targets` towards
+        `commanded` by at most `dt` seconds at its top speed, and the torque (N*m) each
+        controller applies for that target at the joint's state (position in rad, speed in rad/s,
+        anything after: PyBullet's getJointStates). Targets equal to the commands do not move."""
+        moved, torques = [], []
+        for (kp, damping, limit, peak, top), now, wanted, state in zip(
+            self._per_joint, targets, commanded, joint_states
         ):
-            wanted = min(max(kp * (target - position) - damping * velocity, -limit), limit)
+            change, reach = wanted - now, top * dt
+            target = now + (reach if change > reach else -reach if change < -reach else change)
+            position, velocity = state[0], state[1]
+            torque = kp * (target - position) - damping * velocity
+            torque = limit if torque > limit else -limit if torque < -limit else torque
             if velocity:
-                direction = 1.0 if velocity > 0 else -1.0
                 # most torque along the motion: the torque-speed line, negative (braking) past top speed
-                along = max(peak * (1.0 - abs(velocity) / top), -limit)
-                if wanted * direction > along:
-                    wanted = direction * along
-            out.append(wanted)
-        return out
-
-    def ramp(self, current: Iterable[float], commanded: Iterable[float], dt: float) -> list[float]:
-        """The targets after `dt` seconds of moving from `current` towards `commanded` at no more
-        than each joint's top speed."""
-        out = []
-        for (*_, top), now, wanted in zip(self._per_joint, current, commanded):
-            step = top * dt
-            out.append(now + min(max(wanted - now, -step), step))
-        return out
+                along = peak * (1.0 - abs(velocity) / top)
+                along = -limit if along < -limit else along
+                if velocity > 0 and torque > along:
+                    torque = along
+                elif velocity < 0 and torque < -along:
+                    torque = -along
+            moved.append(target)
+            torques.append(torque)
+        return moved, torques

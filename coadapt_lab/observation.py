@@ -13,7 +13,7 @@ from coadapt_lab.robot import RobotModel
 
 
 def _unit(q: Sequence[float]) -> tuple[float, float, float, float]:
-    x, y, z, w = (float(c) for c in q)
+    x, y, z, w = map(float, q)
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     return x / norm, y / norm, z / norm, w / norm
 

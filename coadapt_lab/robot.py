@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -317,12 +318,28 @@ class RobotModel:
         """(n,) joint targets of action +1."""
         return _frozen(np.minimum(self.stand_pose + [j.action_range for j in self.joints], self.upper_limits))
 
-    def action_to_positions(self, action: np.ndarray) -> np.ndarray:
-        """Map actions in [-1, 1] to joint targets: 0 is the stand pose, +-1 the ends of each
-        joint's working range (piecewise linear, as the range may be cut short by a limit)."""
-        a = np.clip(action, -1.0, 1.0)
+    @functools.cached_property
+    def _action_ranges(self) -> tuple[tuple[float, float, float], ...]:
+        """(stand pose, range up to action +1, range down to action -1) of each joint as floats."""
         stand = self.stand_pose
-        return np.where(a >= 0, stand + a * (self.action_high - stand), stand + a * (stand - self.action_low))
+        up, down = self.action_high - stand, stand - self.action_low
+        return tuple(zip(stand.tolist(), up.tolist(), down.tolist()))
+
+    def joint_targets(self, action: Iterable[float]) -> list[float]:
+        """Map one action in [-1, 1] per joint to joint targets (rad): 0 is the stand pose, +-1 the
+        ends of each joint's working range (piecewise linear, as the range may be cut short by a
+        limit). Plain Python: the control loop calls it at every step, faster than numpy's calls."""
+        targets = []
+        for (stand, up, down), a in zip(self._action_ranges, action):
+            a = 1.0 if a > 1.0 else -1.0 if a < -1.0 else a
+            targets.append(stand + a * (up if a >= 0 else down))
+        return targets
+
+    def action_to_positions(self, actions: np.ndarray) -> np.ndarray:
+        """`joint_targets` of one action (n,) or of each row of a (T, n) array."""
+        a = np.asarray(actions, dtype=np.float64)
+        rows = a.reshape(-1, a.shape[-1]).tolist()
+        return np.array([self.joint_targets(row) for row in rows]).reshape(a.shape)
 
     def positions_to_action(self, positions: np.ndarray) -> np.ndarray:
         """Inverse of `action_to_positions` within the working range."""

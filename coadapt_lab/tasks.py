@@ -25,6 +25,7 @@ Half-Cheetah has no such gate, no alive bonus and no pitch penalty: r = max(v / 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar, NamedTuple
 
@@ -88,8 +89,11 @@ class Task:
         """(T,) float32 rewards from (T+1, 7) base poses taken at `control_hz`."""
         raise NotImplementedError
 
-    def flipped(self, base_pose: np.ndarray) -> bool:
-        return bool(up_z(base_pose[3:7]) < self.flip_up_z)
+    def flipped(self, orientation: Sequence[float]) -> bool:
+        """Whether the up axis of a body at orientation (x, y, z, w) is below `flip_up_z`: `up_z`
+        in plain Python, as the simulation asks at every control step."""
+        x, y, z, w = orientation
+        return 1 - 2 * (x * x + y * y) / (x * x + y * y + z * z + w * w) < self.flip_up_z
 
     def summary(self, base_poses: np.ndarray) -> WalkSummary:
         """The walk figures of one trial from its (T+1, 7) base poses."""

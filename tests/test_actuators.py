@@ -14,6 +14,14 @@ def _at_rest(n: int) -> list[tuple[float, float]]:
     return [(0.0, 0.0)] * n
 
 
+def _torques(actuators, targets, joint_states) -> list[float]:
+    """The controllers' torques for targets already reached (the commands equal the targets)."""
+    targets = list(targets)
+    moved, torques = actuators.follow(targets, targets, joint_states, 1 / 240)
+    assert moved == targets
+    return torques
+
+
 @pytest.fixture(scope="module")
 def actuators(space):
     return PositionActuators.of(RobotModel(space.original()))
@@ -26,18 +34,18 @@ def test_the_gains_and_limits_are_hebi_s_for_base_shoulder_and_elbow(actuators):
 
 def test_a_small_error_gets_the_proportional_torque_and_a_large_one_the_limit(actuators):
     n = len(actuators.kp)
-    small = actuators.torques(np.full(n, 0.1), _at_rest(n))
+    small = _torques(actuators, np.full(n, 0.1), _at_rest(n))
     np.testing.assert_allclose(small, 0.1 * actuators.kp)
-    large = actuators.torques(np.full(n, -3.0), _at_rest(n))
+    large = _torques(actuators, np.full(n, -3.0), _at_rest(n))
     np.testing.assert_allclose(large, -actuators.effort_limit)
 
 
 def test_a_motor_at_top_speed_cannot_drive_further_but_brakes_with_its_full_limit(actuators):
     n = len(actuators.kp)
     at_speed = actuators.max_speed.copy()
-    driving = actuators.torques(np.full(n, 3.0), zip(np.zeros(n), at_speed))
+    driving = _torques(actuators, np.full(n, 3.0), zip(np.zeros(n), at_speed))
     np.testing.assert_allclose(driving, 0.0, atol=1e-12)
-    braking = actuators.torques(np.full(n, -3.0), zip(np.zeros(n), at_speed))
+    braking = _torques(actuators, np.full(n, -3.0), zip(np.zeros(n), at_speed))
     np.testing.assert_allclose(braking, -actuators.effort_limit)
 
 
@@ -59,15 +67,19 @@ def test_between_rest_and_top_speed_the_torque_along_the_motion_follows_the_torq
         )
         along = wanted * np.sign(speeds)
         expected = np.where(along > line, np.sign(speeds) * line, wanted)
-        got = actuators.torques(targets, zip(positions, speeds))
+        got = _torques(actuators, targets, zip(positions, speeds))
         np.testing.assert_array_equal(got, expected)
 
 
 def test_a_target_ramps_towards_a_command_at_the_joint_s_top_speed(actuators):
     n = len(actuators.kp)
-    target = actuators.ramp(np.zeros(n), np.full(n, 1.0), 0.01)
+    target, torques = actuators.follow(np.zeros(n), np.full(n, 1.0), _at_rest(n), 0.01)
     np.testing.assert_allclose(target, actuators.max_speed * 0.01)
-    assert np.array_equal(actuators.ramp(np.zeros(n), np.full(n, 1e-4), 0.01), np.full(n, 1e-4))
+    np.testing.assert_allclose(
+        torques, np.minimum(actuators.kp * target, actuators.effort_limit)
+    )  # towards the ramped target
+    target, _ = actuators.follow(np.zeros(n), np.full(n, 1e-4), _at_rest(n), 0.01)
+    assert np.array_equal(target, np.full(n, 1e-4))
 
 
 def test_in_the_simulation_joints_stay_near_their_top_speed_and_within_their_torque_limit(space):

@@ -281,7 +281,9 @@ def test_a_bad_csv_is_one_line_naming_the_row_and_column_and_writes_nothing(lab,
 def test_the_report_lists_infeasible_designs_with_reasons_and_marks_as_built_values(lab, tmp_path):
     root, episode = lab
     assert run_cli("design", "as-built", "1", "--param=front_upper=0.33", "-p", str(root)).returncode == 0
-    assert run_cli("design", "as-built", "1", "--set=leg4/lower.length=0.322", "-p", str(root)).returncode == 0
+    assert (
+        run_cli("design", "as-built", "1", "--set=leg4/lower.length=0.322", "-p", str(root)).returncode == 0
+    )
     assert (
         run_cli(
             "ingest-episodes", str(_write(tmp_path / "e.npz", episode)), "-p", str(root), "--no-train"

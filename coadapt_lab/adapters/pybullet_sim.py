@@ -11,11 +11,12 @@ to make a design work.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -87,7 +88,7 @@ class PyBulletSimAdapter:
             with silenced():  # PyBullet's C code prints to stdout, which is for data
                 self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         p = self._client
-        self._physics_calls = (p.getJointStates, p.setJointMotorControlArray, p.stepSimulation)
+        self._calls = _BoundCalls.of(p)
         p.resetSimulation()
         p.setGravity(0, 0, -GRAVITY)
         p.setTimeStep(1.0 / self.config.physics_hz)
@@ -170,21 +171,22 @@ class PyBulletSimAdapter:
             raise AdapterError(
                 f"{self.robot} simulation: action must have shape ({self.spec.n_act},), got {action.shape}"
             )
-        if not np.all(np.isfinite(action)):
+        # plain Python from here to the observation: at 3-18 joints numpy's calls cost more than
+        # the arithmetic, and this runs at every control step
+        values = action.tolist()
+        if not all(map(math.isfinite, values)):
             raise AdapterError(f"{self.robot} simulation: action contains NaN or inf")
-        n_clipped = int(np.count_nonzero(np.abs(action) > 1.0))
-        commanded = self.model.action_to_positions(action).tolist()
+        n_clipped = sum(1 for a in values if abs(a) > 1.0)
+        commanded = self.model.joint_targets(values)
         dt = 1.0 / self.config.physics_hz
-        # the physics loop: PyBullet's calls bound once (a BulletClient looks each one up anew)
-        joint_states, apply_torques, step_physics = self._physics_calls
-        body, joints, actuators = self._body, self._joint_ids, self.actuators
+        calls, body, joints, follow = self._calls, self._body, self._joint_ids, self.actuators.follow
+        ramp = self.config.rate_limit_targets
         targets, states = self._targets, self._joint_states  # the states the last observation read
         for _ in range(self.n_substeps):
-            targets = actuators.ramp(targets, commanded, dt) if self.config.rate_limit_targets else commanded
-            self._torques = actuators.torques(targets, states)
-            apply_torques(body, joints, pybullet.TORQUE_CONTROL, forces=self._torques)
-            step_physics()
-            states = joint_states(body, joints)
+            targets, self._torques = follow(targets if ramp else commanded, commanded, states, dt)
+            calls.apply_torques(body, joints, pybullet.TORQUE_CONTROL, forces=self._torques)
+            calls.step()
+            states = calls.joint_states(body, joints)
         self._targets, self._joint_states = targets, states
         observation, info = self._observe()
         info["n_clipped"] = n_clipped
@@ -194,26 +196,25 @@ class PyBulletSimAdapter:
         """The observations (joint positions, velocities, then the base values the description
         lists) and the info dict (base pose, termination, joint torques)."""
         assert self.model is not None
-        p = self._client
         states = self._joint_states
         position, orientation, linear, angular = self._root_state()
-        base_pose = np.array([*position, *orientation])
+        pose = (*position, *orientation)
         observation = build_observation(
             self.model,
             [s[0] for s in states],
             [s[1] for s in states],
-            base_pose,
+            pose,
             linear,
             angular,
             self._start_yaw,
         )
-        chassis_contact = bool(p.getContactPoints(self._body, self._plane, self._root, -1))
-        flipped = self.task.flipped(base_pose)
+        chassis_contact = bool(self._calls.contacts(self._body, self._plane, self._root, -1))
+        flipped = self.task.flipped(orientation)
         terminated = (self.config.terminate_on_flip and flipped) or (
             self.config.terminate_on_chassis_contact and chassis_contact
         )
         info = {
-            "base_pose": base_pose,
+            "base_pose": np.array(pose),
             "terminated": bool(terminated),
             "flipped": flipped,
             "chassis_contact": chassis_contact,
@@ -224,10 +225,10 @@ class PyBulletSimAdapter:
 
     def _root_state(self) -> tuple[Any, Any, Any, Any]:
         """The root link's world position, orientation (x, y, z, w), linear and angular velocity."""
-        p = self._client
+        calls = self._calls
         if self._root == -1:
-            return (*p.getBasePositionAndOrientation(self._body), *p.getBaseVelocity(self._body))
-        state = p.getLinkState(self._body, self._root, computeLinkVelocity=1)
+            return (*calls.base_pose(self._body), *calls.base_velocity(self._body))
+        state = calls.link_state(self._body, self._root, computeLinkVelocity=1)
         return state[4], state[5], state[6], state[7]
 
     # model queries used by tests and recordings --------------------------------------------
@@ -247,6 +248,31 @@ class PyBulletSimAdapter:
         """The robot's mass as PyBullet has it (a planar root's carriages left out)."""
         p = self._client
         return sum(p.getDynamicsInfo(self._body, j)[0] for j in [self._root, *self._joint_ids])
+
+
+class _BoundCalls(NamedTuple):
+    """The PyBullet calls of the control loop, bound to one client once: a BulletClient looks
+    each one up anew on every call, which costs more than some of the calls."""
+
+    joint_states: Callable[..., Any]
+    apply_torques: Callable[..., Any]
+    step: Callable[..., Any]
+    link_state: Callable[..., Any]
+    base_pose: Callable[..., Any]
+    base_velocity: Callable[..., Any]
+    contacts: Callable[..., Any]
+
+    @classmethod
+    def of(cls, p: Any) -> _BoundCalls:
+        return cls(
+            p.getJointStates,
+            p.setJointMotorControlArray,
+            p.stepSimulation,
+            p.getLinkState,
+            p.getBasePositionAndOrientation,
+            p.getBaseVelocity,
+            p.getContactPoints,
+        )
 
 
 def _pose_matrix(position: Any, orientation: Any, p: Any) -> np.ndarray:
