@@ -4,9 +4,23 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from coadapt_lab.designs import DesignSpace
 from coadapt_lab.project import init_project
+
+
+def _share_the_cores_between_workers() -> None:
+    """Under pytest-xdist, each worker (and every CLI it starts) takes its share of the cores for
+    torch's threads: two workers of two threads each on two cores made every SAC update about 17x
+    slower (175 vs 10 ms, measured) as the threads wait on each other."""
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    os.environ["OMP_NUM_THREADS"] = str(threads)  # read by torch in the CLI subprocesses
+    torch.set_num_threads(threads)
+
+
+_share_the_cores_between_workers()
 
 
 @pytest.fixture(scope="session", autouse=True)
