@@ -180,6 +180,9 @@ def test_the_whole_loop_runs_on_the_quick_preset(robot, tmp_path):
         ("episodes_per_design", 3),
         ("episode_steps", 40),
         ("min_episodes_to_exploit", 4),
+        # what this test holds is the loop, not the learning: a tenth of the preset's updates
+        ("individual_updates_per_episode", 15),
+        ("population_updates_per_episode", 5),
     ):
         text = text.replace(f"\n{key} = ", f"\n{key} = {value}\n# was ", 1)
     config.write_text(text)
