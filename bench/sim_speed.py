@@ -31,9 +31,22 @@ from coadapt_lab.resources import known_robots
 Episode = tuple[int, list[list[list[float]]]]  # reset seed; each control step's physics steps' torques
 
 
-def adapter_rate(adapter: PyBulletSimAdapter, steps: int) -> tuple[float, list[Episode]]:
-    """Control steps per second of a random policy, and the torques it applied."""
+def adapter_rate(
+    adapter: PyBulletSimAdapter, steps: int, record: bool = False
+) -> tuple[float, list[Episode]]:
+    """Control steps per second of a random policy and its episodes, with each physics step's
+    torques where `record` (a recording run's rate costs the recording: report the other's). Every
+    call runs the same episodes: the policy's seed is fixed and the simulation deterministic."""
     rng = np.random.default_rng(0)
+    applied: list[list[float]] = []
+    calls = adapter._calls
+
+    def recording(body: int, joints: list[int], mode: int, forces: list[float]) -> None:
+        applied.append(forces)
+        calls.apply_torques(body, joints, mode, forces=forces)
+
+    if record:
+        adapter._calls = calls._replace(apply_torques=recording)
     episodes: list[Episode] = []
     done, elapsed = 0, 0.0
     while done < steps:
@@ -44,41 +57,24 @@ def adapter_rate(adapter: PyBulletSimAdapter, steps: int) -> tuple[float, list[E
             started = time.perf_counter()
             _, info = adapter.step(action)
             elapsed += time.perf_counter() - started
+            episodes[-1][1].append(applied[:])
+            applied.clear()
             done += 1
             if info["terminated"]:
                 break
-    _record_torques(adapter, episodes, steps)
-    return done / elapsed, episodes
-
-
-def _record_torques(adapter: PyBulletSimAdapter, episodes: list[Episode], steps: int) -> None:
-    """Run the episodes again (the simulation is deterministic), this time keeping each physics
-    step's torques: not in the timed run, where recording would cost time."""
-    rng = np.random.default_rng(0)
-    applied: list[list[float]] = []
-    calls = adapter._calls
-
-    def recording(body: int, joints: list[int], mode: int, forces: list[float]) -> None:
-        applied.append(forces)
-        calls.apply_torques(body, joints, mode, forces=forces)
-
-    adapter._calls = calls._replace(apply_torques=recording)
-    for seed, control_steps in episodes:
-        adapter.reset(seed)
-        for _ in range(min(adapter.spec.episode_steps, steps - seed)):
-            _, info = adapter.step(rng.uniform(-1, 1, adapter.spec.n_act))
-            control_steps.append(applied[:])
-            applied.clear()
-            if info["terminated"]:
-                break
     adapter._calls = calls
+    return done / elapsed, episodes
 
 
 def bare_rate(adapter: PyBulletSimAdapter, episodes: list[Episode], read_states: bool) -> float:
     """Control steps per second of PyBullet alone replaying the episodes' torques; with
     `read_states`, reading the joint states after every physics step too."""
     p, body, joints = adapter._client, adapter._body, adapter._joint_ids
-    apply_torques, step_physics, joint_states = p.setJointMotorControlArray, p.stepSimulation, p.getJointStates
+    apply_torques, step_physics, joint_states = (
+        p.setJointMotorControlArray,
+        p.stepSimulation,
+        p.getJointStates,
+    )
     done, elapsed = 0, 0.0
     for seed, control_steps in episodes:
         adapter.reset(seed)
@@ -110,7 +106,8 @@ def main() -> None:
         adapter.mount(adapter.design_space.original())
         rounds = []
         for _ in range(args.rounds):
-            ours, episodes = adapter_rate(adapter, args.steps)
+            ours, _ = adapter_rate(adapter, args.steps)
+            _, episodes = adapter_rate(adapter, args.steps, record=True)  # recording costs time
             rounds.append((ours, bare_rate(adapter, episodes, False), bare_rate(adapter, episodes, True)))
         adapter.close()
         ours, bare, read = (float(np.median(column)) for column in zip(*rounds))
