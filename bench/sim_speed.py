@@ -57,8 +57,9 @@ def adapter_rate(
             started = time.perf_counter()
             _, info = adapter.step(action)
             elapsed += time.perf_counter() - started
-            episodes[-1][1].append(applied[:])
-            applied.clear()
+            if record:
+                episodes[-1][1].append(applied[:])
+                applied.clear()
             done += 1
             if info["terminated"]:
                 break
