@@ -12,7 +12,7 @@ import tempfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,10 +20,12 @@ from coadapt_lab.as_built import beyond_tolerance, check_as_built
 from coadapt_lab.episode_file import EpisodeLayout, read_episode_file, write_episode_file
 from coadapt_lab.episodes import Episode
 from coadapt_lab.errors import AdapterError, InvalidDesign, InvalidEpisode, LabError, write_failure
-from coadapt_lab.learn.learner import Learner
 from coadapt_lab.project import Project
 from coadapt_lab.rollout import run_episode
 from coadapt_lab.store import DesignRow, design_label, episode_label
+
+if TYPE_CHECKING:  # torch loads only once there is something to train: a rejected file never waits
+    from coadapt_lab.learn.learner import Learner
 
 EpisodeHook = Callable[[int, int, Episode], None]  # (episode id, design id, episode), once stored
 
@@ -171,6 +173,8 @@ def import_files(
         if train:
             try:
                 if learner is None:
+                    from coadapt_lab.learn.learner import Learner
+
                     learner = Learner.open(project)  # reads this episode from the store with the rest
                 else:
                     learner.add_stored_episode(episode_id, design_id, parsed.episode)
@@ -351,6 +355,8 @@ def _mounted(project: Project, adapter: Any) -> tuple[DesignRow, Learner]:
         )
     # a simulation builds the design; a robot's adapter learns its limits and stand pose from it
     adapter.mount(project.built_design(row))
+    from coadapt_lab.learn.learner import Learner
+
     return row, Learner.open(project)
 
 

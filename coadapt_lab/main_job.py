@@ -21,7 +21,7 @@ from coadapt_lab.fabricate import segment_masses, write_parts
 from coadapt_lab.ingest import run_trials
 from coadapt_lab.project import Project
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
-from coadapt_lab.propose.schedule import SCHEDULED_ORIGINS, episode_budget
+from coadapt_lab.propose.schedule import episode_budget, finished_designs
 from coadapt_lab.recording import episode_recorder, record_proposals, recording_on, refresh_proposals
 
 Say = Callable[[str], None]
@@ -32,18 +32,6 @@ class JobReport:
     designs_done: list[int] = field(default_factory=list)
     episodes_run: int = 0
     interrupted: str | None = None  # after Ctrl-C: what was kept of the trial in flight
-
-
-def finished_designs(project: Project) -> list[int]:
-    """Designs of the schedule whose training episodes reached their budget."""
-    counts, schedule = project.store.counts(), project.config.schedule
-    return [
-        row.id
-        for row in project.store.designs()
-        if row.origin in (*SCHEDULED_ORIGINS, "baseline")
-        and row.status not in ("abandoned", "infeasible")
-        and counts.get(row.id, (0, 0, None))[0] >= episode_budget(row.origin, schedule)
-    ]
 
 
 def run_coadaptation(

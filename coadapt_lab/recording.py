@@ -33,7 +33,6 @@ from coadapt_lab.recording_layout import (
     proposals_blueprint,
 )
 from coadapt_lab.robot import RobotModel
-from coadapt_lab.robot_meshes import link_meshes
 from coadapt_lab.store import design_label, episode_label
 
 log = logging.getLogger("coadapt_lab")
@@ -209,6 +208,8 @@ def _log_body(
 ) -> np.ndarray:
     """The robot's meshes, heading arrow, per-step link transforms and ground track under
     `names.world`, shifted `offset_y` sideways (designs side by side); returns the base poses."""
+    from coadapt_lab.robot_meshes import link_meshes  # trimesh: only a recording that draws pays it
+
     model, n = names.model, episode.n_steps
     for name, mesh in link_meshes(model).items():
         rec.log(

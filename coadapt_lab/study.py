@@ -17,8 +17,8 @@ from typing import Any
 from coadapt_lab.config import make_config, with_settings
 from coadapt_lab.errors import LabError
 from coadapt_lab.files import atomic_write_bytes, staged_directory
-from coadapt_lab.main_job import finished_designs
 from coadapt_lab.project import Project, init_project, is_project
+from coadapt_lab.propose.schedule import finished_designs
 from coadapt_lab.robot_description import robot_description
 
 STUDY_FILE = "study.toml"

@@ -22,8 +22,8 @@ import numpy as np  # noqa: E402
 
 from coadapt_lab.errors import LabError  # noqa: E402
 from coadapt_lab.files import atomic_write_bytes  # noqa: E402
-from coadapt_lab.main_job import finished_designs  # noqa: E402
 from coadapt_lab.project import Project, best_evaluation_report  # noqa: E402
+from coadapt_lab.propose.schedule import finished_designs  # noqa: E402
 from coadapt_lab.report import pca_plane, save_figure  # noqa: E402
 from coadapt_lab.study import Study  # noqa: E402
 

@@ -50,16 +50,19 @@ def parameters(sac: SAC) -> torch.Tensor:
     )
 
 
+N_AGREEMENT_UPDATES = 60  # each from the reference's state: a property of one update, held at 60
+
+
 @pytest.mark.parametrize("precision,tolerance", [("float32", 2e-6), ("bfloat16", 2e-3)])
-# fp32: the paths differ only in rounding (measured 5e-7). bf16: Adam turns a rounding difference
-# in a near-zero gradient element into up to a step of lr = 3e-4 (measured 6e-4).
-def test_each_of_1000_compiled_updates_matches_the_autograd_update_from_the_same_state(precision, tolerance):
+# fp32: the paths differ only in rounding (measured 5e-7 over 1,000). bf16: Adam turns a rounding
+# difference in a near-zero gradient element into up to a step of lr = 3e-4 (measured 6e-4).
+def test_each_compiled_update_matches_the_autograd_update_from_the_same_state(precision, tolerance):
     replay = filled_replay()
     rng = np.random.default_rng(1)
     reference = learner(replace(SMALL, matmul_precision=precision))
     candidate = learner(replace(SMALL, matmul_precision=precision, compile="on"))
     worst = 0.0
-    for step in range(1000):
+    for step in range(N_AGREEMENT_UPDATES):
         batch = replay.batch(rng.integers(0, replay.n_transitions, SMALL.batch_size))
         candidate.load_state_dict(copy.deepcopy(reference.state_dict()))
         candidate.generator.set_state(reference.generator.get_state())
@@ -69,6 +72,38 @@ def test_each_of_1000_compiled_updates_matches_the_autograd_update_from_the_same
         assert got == pytest.approx(expected, rel=1e-3, abs=1e-5), step
     assert candidate._compiled and not reference._compiled
     assert worst < tolerance, worst
+
+
+@pytest.mark.parametrize(
+    ("precision", "compile_update"), [("float32", "off"), ("float32", "on"), ("bfloat16", "on")]
+)
+def test_every_update_path_fits_its_critic_to_a_smooth_task(precision, compile_update):
+    """Each path learns, not only agrees: on one-step episodes (the critic's target is the reward)
+    its error on held-out transitions halves within 300 updates. (How well SAC learns a control
+    task: bench/learn_pendulum.py.)"""
+    rng = np.random.default_rng(2)
+    replay, held_out = ReplayData(N_OBS, N_ACT, {1: np.zeros(0, np.float32)}), []
+    for index in range(600):
+        obs = rng.normal(0, 0.5, (2, N_OBS)).astype(np.float32)
+        action = rng.uniform(-1, 1, (1, N_ACT)).astype(np.float32)
+        reward = (-(obs[:1] ** 2).sum(1) - (action**2).sum(1) / 10).astype(np.float32)
+        if index < 500:
+            replay.add(EpisodeArrays(1, obs, action, reward, True))
+        else:
+            held_out.append((obs[0], action[0], reward[0]))
+    held_obs, held_actions, held_rewards = (torch.tensor(np.array(column)) for column in zip(*held_out))
+    sac = learner(replace(SMALL, matmul_precision=precision, compile=compile_update))
+
+    def critic_error() -> float:
+        with torch.no_grad():
+            q = sac.qf(torch.cat([held_obs, held_actions], -1)).float()
+        return float((q[..., 0] - held_rewards).pow(2).mean())
+
+    before = critic_error()
+    for _ in range(300):
+        sac.update(replay.batch(rng.integers(0, replay.n_transitions, SMALL.batch_size)))
+    assert sac._compiled == (compile_update == "on")
+    assert critic_error() < before / 2, (before, critic_error())
 
 
 def test_resuming_the_compiled_path_from_a_checkpoint_is_bitwise_exact():

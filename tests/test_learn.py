@@ -1,8 +1,6 @@
-"""The learner: SAC learns, the critic tells designs apart, buffers rebuild, resume is exact."""
+"""The learner: the critic tells designs apart, buffers rebuild, resume is exact. (How well SAC
+learns a control task is a benchmark: bench/learn_pendulum.py.)"""
 
-from dataclasses import replace
-
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -12,56 +10,7 @@ from coadapt_lab.episodes import Episode
 from coadapt_lab.learn.agent import CoadaptationAgent
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.learner import Learner
-from coadapt_lab.learn.sac import SAC
 from coadapt_lab.project import open_project, start_design
-
-PENDULUM_TARGET = -400.0  # mean return of the last 5 episodes; a random policy gets about -1300
-SMALL_SAC = SACConfig(
-    n_hidden_layers=2, hidden_size=64, batch_size=128, lr=1e-3, alpha=0.05, auto_alpha=True, compile="off"
-)
-
-
-# Both update paths in float32, and bfloat16 on the compiled path: bfloat16's autograd path is
-# held to the compiled one at each of 1,000 updates (tests/test_compiled.py), and on a CPU without
-# AMX (where `auto` never picks bfloat16) its emulated learning run alone took 19 minutes.
-@pytest.mark.parametrize(
-    ("precision", "compile_update"), [("float32", "off"), ("float32", "on"), ("bfloat16", "on")]
-)
-def test_sac_learns_pendulum_within_a_small_budget(precision, compile_update):
-    torch.manual_seed(0)
-    generator = torch.Generator().manual_seed(0)
-    sac = SAC(3, 1, replace(SMALL_SAC, matmul_precision=precision, compile=compile_update), generator)
-    replay = ReplayData(3, 1, {0: np.zeros(0, np.float32)})
-    env = gym.make("Pendulum-v1")
-    rng = np.random.default_rng(0)
-    returns = []
-    for episode in range(25):
-        obs, _ = env.reset(seed=episode)
-        observations, actions, rewards = [obs], [], []
-        for _ in range(200):
-            if episode < 2:
-                action = rng.uniform(-1, 1, 1)
-            else:
-                with torch.no_grad():
-                    action = sac.actor.sample(torch.tensor(obs)[None], generator)[0][0].numpy()
-            obs, reward, _, _, _ = env.step(2 * action)
-            observations.append(obs)
-            actions.append(action)
-            rewards.append(reward)
-        replay.add(
-            EpisodeArrays(
-                0,
-                np.array(observations, np.float32),
-                np.array(actions, np.float32),
-                np.array(rewards, np.float32) / 10,
-                False,
-            )
-        )
-        returns.append(sum(rewards))
-        if episode >= 1:
-            for _ in range(200):
-                sac.update(replay.batch(rng.integers(0, replay.n_transitions, 128)))
-    assert np.mean(returns[-5:]) > PENDULUM_TARGET, returns
 
 
 def synthetic_episode(rng, design, n_steps=10, n_obs=4, n_act=2):

@@ -6,6 +6,7 @@ rollouts on Ray actors against the serial path."""
 import json
 import os
 import signal
+import socket
 import subprocess
 import time
 
@@ -13,9 +14,12 @@ import numpy as np
 import pytest
 from conftest import CLI, assert_user_error, cli_env, run_cli
 
-from coadapt_lab.main_job import finished_designs, run_coadaptation
+from coadapt_lab.errors import LabError
+from coadapt_lab.main_job import run_coadaptation
 from coadapt_lab.project import Project, best_evaluation_report, init_project
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
+from coadapt_lab.propose.schedule import finished_designs
+from coadapt_lab.ray_session import check_joinable, check_reachable, cluster_address
 from coadapt_lab.study import open_study
 
 # every budget at its smallest: the machinery, not the learning
@@ -31,6 +35,8 @@ TINY = {
     "proposal.min_episodes_to_exploit": "1",
     "proposal.pso_particles": "50",
     "proposal.pso_iterations": "5",
+    "proposal.sim_particles": "4",
+    "proposal.sim_iterations": "2",
     "sim.episode_steps": "20",
 }
 SETTINGS = [arg for key, value in TINY.items() for arg in ("--set", f"{key}={value}")]
@@ -155,20 +161,25 @@ def test_bad_study_input_is_one_line_each(tmp_path):
     study = init_tiny(tmp_path / "study")
     refused = run_cli("study", "run", str(study.root), "--address", "127.0.0.1:9")  # nothing listens
     assert_user_error(refused, "cannot reach the Ray cluster at 127.0.0.1:9")
-    started = time.monotonic()
-    unroutable = run_cli("study", "run", str(study.root), env={"RAY_ADDRESS": "10.255.255.1:6379"})
-    # no Ray head there: refused by the network within 5 s, or, where something answers the
-    # port (a proxy), by the trial join within 20 s
-    assert_user_error(unroutable, "the Ray cluster at 10.255.255.1:6379 within")
-    assert time.monotonic() - started < 60
+
+
+def test_a_port_that_answers_but_is_no_ray_head_is_refused_by_the_trial_join(monkeypatch):
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:1")
+    assert cluster_address(None) == "127.0.0.1:1" and cluster_address("h:2") == "h:2"
+    with socket.create_server(("127.0.0.1", 0)) as listener:  # accepts, speaks no Ray
+        address = f"127.0.0.1:{listener.getsockname()[1]}"
+        check_reachable(address)  # the TCP connection is made
+        started = time.monotonic()
+        with pytest.raises(LabError, match=f"cannot join the Ray cluster at {address} within 8 s"):
+            check_joinable(address, timeout_s=8)
+    assert time.monotonic() - started < 30
 
 
 @pytest.mark.slow  # a local Ray start and the search's rollouts twice
 def test_the_simulation_baseline_on_ray_actors_equals_the_serial_path(tmp_path):
     chosen = []
     for workers in (0, 2):
-        settings = {**TINY, "proposal.sim_particles": "4", "proposal.sim_iterations": "2"}
-        with init_project(tmp_path / f"w{workers}", "daisy", 5, "quick", settings) as project:
+        with init_project(tmp_path / f"w{workers}", "daisy", 5, "quick", TINY) as project:
             run_coadaptation(project, None, 1, record=False)  # the initial design and its episodes
             proposal = propose_next(project, ProposalOptions("sim", "pso", "random", workers=workers))
             chosen.append((proposal.row.params, proposal.row.proposer))

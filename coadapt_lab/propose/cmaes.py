@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import cma
 import numpy as np
 
 from coadapt_lab.propose.pso import (
@@ -28,6 +27,8 @@ def cmaes_maximise(
 ) -> SearchResult:
     """The PSO's budget: population = n_particles, generations = n_iterations. With `feasible`,
     the best is only ever a design that passes it."""
+    import cma  # here: it imports matplotlib's pyplot, 1.5 s that a PSO proposal need not pay
+
     low, high = np.asarray(low, float), np.asarray(high, float)
     d = len(low)
     options = {

@@ -4,12 +4,16 @@ exploitation and exploration alternating (exploitation first)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from coadapt_lab.config import ScheduleConfig
 from coadapt_lab.designs import DesignSpace
 from coadapt_lab.store import DesignRow
+
+if TYPE_CHECKING:
+    from coadapt_lab.project import Project
 
 SCHEDULED_ORIGINS = ("initial", "exploit", "explore")
 
@@ -48,3 +52,15 @@ def next_slot(designs: list[DesignRow], schedule: ScheduleConfig) -> Slot:
 def episode_budget(origin: str, schedule: ScheduleConfig) -> int:
     """Training episodes a design of this origin gets (DESIGN.md §4)."""
     return schedule.episodes_initial_design if origin == "initial" else schedule.episodes_per_design
+
+
+def finished_designs(project: Project) -> list[int]:
+    """Designs of the schedule whose training episodes reached their budget."""
+    counts, schedule = project.store.counts(), project.config.schedule
+    return [
+        row.id
+        for row in project.store.designs()
+        if row.origin in (*SCHEDULED_ORIGINS, "baseline")
+        and row.status not in ("abandoned", "infeasible")
+        and counts.get(row.id, (0, 0, None))[0] >= episode_budget(row.origin, schedule)
+    ]
