@@ -20,13 +20,18 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 import torch
+from learning import VERDICT_FAILED
 
 from coadapt_lab.config import SACConfig
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.sac import SAC
 
 TARGET = -400.0  # mean return of the last 5 episodes
-VARIANTS = {"float32-off": ("float32", "off"), "float32-on": ("float32", "on"), "bfloat16-on": ("bfloat16", "on")}
+VARIANTS = {
+    "float32-off": ("float32", "off"),
+    "float32-on": ("float32", "on"),
+    "bfloat16-on": ("bfloat16", "on"),
+}
 SMALL_SAC = SACConfig(
     n_hidden_layers=2, hidden_size=64, batch_size=128, lr=1e-3, alpha=0.05, auto_alpha=True, compile="off"
 )
@@ -72,7 +77,9 @@ def learn_pendulum(precision: str, compile_update: str, n_episodes: int, n_updat
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--episodes", type=int, default=25)
     parser.add_argument("--updates", type=int, default=200, help="SAC updates after each episode")
     parser.add_argument("--variants", default="all", help=f"comma-separated from {', '.join(VARIANTS)}")
@@ -89,7 +96,7 @@ def main() -> int:
         print(f"{name}: mean of the last 5 = {last:.1f} (target > {TARGET:.0f}) {verdict}, "
               f"{time.perf_counter() - started:.0f} s")  # fmt: skip
     print(f"verdict: {'FAIL ' + ', '.join(failed) if failed else 'pass'}")
-    return 3 if failed else 0
+    return VERDICT_FAILED if failed else 0
 
 
 if __name__ == "__main__":

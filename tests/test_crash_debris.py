@@ -20,9 +20,10 @@ def _killed_at(syscall: str, when: int, *args: str) -> subprocess.CompletedProce
     )  # fmt: skip
 
 
-@pytest.fixture
-def lab(tmp_path):
-    root = tmp_path / "lab"
+@pytest.fixture(scope="module")
+def trained_lab(tmp_path_factory):
+    """A quick project with a design, one trial and its training, made once for the module."""
+    root = tmp_path_factory.mktemp("crash") / "lab"
     assert run_cli("init", str(root), "--preset", "quick").returncode == 0
     assert run_cli("next-design", "-p", str(root)).returncode == 0
     ran = run_cli(
@@ -30,6 +31,12 @@ def lab(tmp_path):
     )
     assert ran.returncode == 0, ran.stderr
     return root
+
+
+@pytest.fixture
+def lab(trained_lab, tmp_path):
+    """Each test's own copy to crash in (the commands above have exited: nothing is in flight)."""
+    return shutil.copytree(trained_lab, tmp_path / "lab")
 
 
 def test_a_kill_at_a_checkpoint_rename_leaves_a_temporary_file_the_next_writer_removes(lab):

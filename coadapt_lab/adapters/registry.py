@@ -58,4 +58,5 @@ def open_adapter(name: str, robot: str, sim: Any) -> Any:
     the constructor where it takes them, so a simulation follows coadapt.toml."""
     cls = adapter_class(name)
     accepted = inspect.signature(cls).parameters
-    return cls(**{k: v for k, v in {"robot": robot, "sim": sim}.items() if k in accepted})
+    takes_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in accepted.values())
+    return cls(**{k: v for k, v in {"robot": robot, "sim": sim}.items() if takes_any or k in accepted})

@@ -47,6 +47,9 @@ def clamp_gradients(parameters: list[torch.Tensor], clip: float) -> None:
         torch._foreach_clamp_max_(grads, clip)
 
 
+OPTIMIZER_KEYS = ("actor_optimizer", "q_optimizer", "alpha_optimizer")  # in a state_dict
+
+
 def _adam(params: object, lr: float) -> torch.optim.Adam:
     return torch.optim.Adam(params, lr=lr, fused=True)  # type: ignore[arg-type]
 
@@ -85,12 +88,39 @@ class SAC:
         self.n_updates = 0
         self._compiled: bool | None = None  # resolved from config.compile at the first update
 
-    def _new_optimizers(self) -> None:
-        lr = self.config.lr
-        self.actor_optimizer = _adam(self.actor.parameters(), lr)
-        self.q_optimizer = _adam(self.qf.parameters(), lr)
-        self.alpha_optimizer = _adam([self.log_alpha], lr)
+    def _new_optimizers(self, state: dict[str, Any] | None = None) -> None:
+        """Fresh optimisers, or ones that will resume from `state` (a state_dict's three).
+        They are built at first use: torch's first optimiser loads torch._dynamo (1.5 s), which
+        a process that only acts or scores designs never needs."""
+        self._adams: tuple[torch.optim.Adam, torch.optim.Adam, torch.optim.Adam] | None = None
+        self._adam_state = state
         self._tensors: UpdateTensors | None = None  # the compiled path's view of the state
+
+    def _optimizers(self) -> tuple[torch.optim.Adam, torch.optim.Adam, torch.optim.Adam]:
+        if self._adams is None:
+            lr = self.config.lr
+            self._adams = (
+                _adam(self.actor.parameters(), lr),
+                _adam(self.qf.parameters(), lr),
+                _adam([self.log_alpha], lr),
+            )
+            if self._adam_state is not None:
+                for adam, name in zip(self._adams, OPTIMIZER_KEYS):
+                    adam.load_state_dict(self._adam_state[name])
+                self._adam_state = None
+        return self._adams
+
+    @property
+    def actor_optimizer(self) -> torch.optim.Adam:
+        return self._optimizers()[0]
+
+    @property
+    def q_optimizer(self) -> torch.optim.Adam:
+        return self._optimizers()[1]
+
+    @property
+    def alpha_optimizer(self) -> torch.optim.Adam:
+        return self._optimizers()[2]
 
     @property
     def alpha(self) -> torch.Tensor:
@@ -199,9 +229,7 @@ class SAC:
             "qf": self.qf.state_dict(),
             "qf_target": self.qf_target.state_dict(),
             "log_alpha": self.log_alpha.detach().clone(),
-            "actor_optimizer": self.actor_optimizer.state_dict(),
-            "q_optimizer": self.q_optimizer.state_dict(),
-            "alpha_optimizer": self.alpha_optimizer.state_dict(),
+            **{name: adam.state_dict() for name, adam in zip(OPTIMIZER_KEYS, self._optimizers())},
             "n_updates": self.n_updates,
         }
 
@@ -211,8 +239,5 @@ class SAC:
         self.qf_target.load_state_dict(state["qf_target"])
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"])
-        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.q_optimizer.load_state_dict(state["q_optimizer"])
-        self.alpha_optimizer.load_state_dict(state["alpha_optimizer"])
-        self._tensors = None  # the optimisers' state tensors were replaced
+        self._new_optimizers({name: state[name] for name in OPTIMIZER_KEYS})
         self.n_updates = int(state["n_updates"])
