@@ -3,8 +3,9 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench bench-smoke bench-learning clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,9 +27,21 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check coadapt_lab tests bench
 
-bench: $(STAMP)
+# the speed benchmarks at their full budgets (bench/learning.py is the learning ones' helper)
+bench: $(BENCH_STAMP)
+	for b in bench/*.py; do case $$b in bench/learn*) ;; *) $(BIN)/python $$b || exit 1;; esac; done
+
+# every benchmark once at its smallest options: a broken benchmark fails (CI runs it)
+bench-smoke: $(BENCH_STAMP)
+	bash bench/smoke.sh
+
+# how well it learns, with verdicts (exit 3 below target): hours, not part of make test or CI
+bench-learning: $(BENCH_STAMP)
+	rc=0; for b in learn_pendulum learn_halfcheetah learn_to_walk; do $(BIN)/python bench/$$b.py || rc=1; done; exit $$rc
+
+$(BENCH_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
-	for b in bench/*.py; do $(BIN)/python $$b || exit 1; done
+	touch $(BENCH_STAMP)
 
 clean:
 	rm -rf $(VENV) demo-lab

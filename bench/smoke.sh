@@ -21,7 +21,7 @@ smoke() {
   fi
 }
 smoke buffer_rebuild --transitions 20000
-smoke design_opt --reference-iterations 1
+smoke design_opt --reference-iterations 1 --iterations 3
 smoke export_parts --repeats 1
 smoke hebi_loop --steps 100
 smoke ingest --files 2

@@ -87,7 +87,7 @@ class ProposalConfig:
     min_episodes_to_exploit: int = 10
     length_resolution: float = 0.0  # m; 0 = continuous
     infeasible_distance: float = 0.05  # in the [-1, 1]-scaled design space
-    support_check: bool = True  # propose only designs that stand and hold a tripod (by simulation)
+    support_check: bool = True  # propose only designs that stand and hold a tripod (a quasi-static check: support.py)
     min_clearance: float = 0.05  # m, least gap under the chassis standing (all legs; a gait group)
 
 

@@ -145,3 +145,22 @@ def test_the_gymnasium_environment_passes_check_env():
     observation, _ = env.reset(seed=0, options={"design": {"rear_lower": 0.2}})
     assert observation.shape == (43,)
     env.close()
+
+
+@pytest.mark.parametrize("robot", ["daisy", "half-cheetah", "walker", "hopper"])
+def test_every_link_and_the_floor_have_the_intended_friction(robot):
+    """Read back from PyBullet, not from our settings: 3.2.7 silently dropped a friction set in
+    the same changeDynamics call as a joint's velocity cap, leaving its default 0.5."""
+    from coadapt_lab.adapters.pybullet_sim import FOOT_FRICTION
+
+    adapter = PyBulletSimAdapter(robot=robot)
+    try:
+        adapter.mount(DesignSpace.for_robot(robot).original())
+        client, body = adapter._client, adapter._body
+        frictions = {
+            link: client.getDynamicsInfo(body, link)[1] for link in range(-1, client.getNumJoints(body))
+        }
+        assert frictions == dict.fromkeys(frictions, FOOT_FRICTION)
+        assert client.getDynamicsInfo(adapter._plane, -1)[1] == FOOT_FRICTION
+    finally:
+        adapter.close()

@@ -134,7 +134,7 @@ def test_the_scripted_gait_moves_forward(robot):
     if robot == "hopper":
         assert poses[fallen[0], 0] > 0.8
     else:
-        assert not task.summary(poses).fell and poses[-1, 0] > {"half-cheetah": 3.0, "walker": 1.5}[robot]
+        assert not task.summary(poses).fell and poses[-1, 0] > {"half-cheetah": 1.8, "walker": 1.3}[robot]
         rewards = task.rewards(poses, adapter.spec.control_hz)
         assert rewards.sum() > 0
 

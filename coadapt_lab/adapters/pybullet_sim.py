@@ -107,11 +107,14 @@ class PyBulletSimAdapter:
         # a planar root is the child of the last planar joint; a floating one is the base (-1)
         self._planar_ids = [index[name] for name, _, _ in PLANAR_JOINTS] if self.model.planar else []
         self._root = self._planar_ids[-1] if self.model.planar else -1
+        # friction on every link, each in a call of its own: PyBullet 3.2.7 drops a lateralFriction
+        # given in the same call as maxJointVelocity (the links kept its default 0.5)
+        for link in range(-1, p.getNumJoints(self._body)):
+            p.changeDynamics(self._body, link, lateralFriction=FOOT_FRICTION)
         for j, joint in zip(self._joint_ids, self.model.joints):
             p.changeDynamics(
                 self._body,
                 j,
-                lateralFriction=FOOT_FRICTION,
                 # PyBullet keeps one velocity cap per body: a safety net above every joint's
                 # top speed (the actuator model brakes each joint at its own)
                 maxJointVelocity=2 * float(self.model.max_speeds.max()),
