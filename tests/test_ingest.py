@@ -290,10 +290,13 @@ def test_a_kill_during_training_keeps_every_reported_episode_and_ingest_goes_on(
     assert result.returncode == 0, result.stderr
 
 
+# The two Ctrl-C tests below run without training: no round between the episodes, so the signal
+# lands in the episode whatever a round costs on this machine (the first one loads torch's
+# compiler machinery, 1.5 s); a stop in training is test_a_kill_during_training_... above.
 def test_ctrl_c_stores_the_episode_in_flight_and_exits_130(lab):
     lab = configure(lab, sim__episode_steps=400)
     lab.close()
-    process = ingest_process(lab.root)
+    process = ingest_process(lab.root, "--no-train")
     reported_episodes(process, 1)
     time.sleep(0.5)  # into the next episode's steps
     process.send_signal(signal.SIGINT)
@@ -309,7 +312,7 @@ def test_ctrl_c_stores_the_episode_in_flight_and_exits_130(lab):
 def test_ctrl_c_during_an_evaluation_says_it_was_dropped(lab):
     lab = configure(lab, sim__episode_steps=3000, schedule__eval_every=1)
     lab.close()
-    process = ingest_process(lab.root)
+    process = ingest_process(lab.root, "--no-train")
     reported_episodes(process, 1)  # the evaluation after it starts now (3000 steps, seconds)
     time.sleep(0.3)
     process.send_signal(signal.SIGINT)

@@ -65,7 +65,7 @@ def walk_and_measure(steps):
 
 
 def test_the_distance_walked_height_and_orientation_follow_the_true_path():
-    true, measured = walk_and_measure(200)
+    true, measured = walk_and_measure(300)  # 15 s: with true friction the gait goes ~0.85 m in 10
     walked = true[-1, :2] - true[0, :2]
     found = measured[-1, :2] - measured[0, :2]
     assert np.linalg.norm(walked) > 1.0  # the gait walks: the comparison means something
