@@ -15,19 +15,23 @@ from pathlib import Path
 
 import numpy as np
 
-from coadapt_lab.episode_file import write_episode_file
+from coadapt_lab.episode_file import EpisodeLayout, write_episode_file
 from coadapt_lab.episodes import Episode
-from coadapt_lab.ingest import import_files
+from coadapt_lab.ingest import episode_layout, import_files
 from coadapt_lab.learn.learner import Learner
 from coadapt_lab.project import init_project, start_design
 
 
-def episode(rng: np.random.Generator, n_steps: int = 1000) -> Episode:
+def episode(rng: np.random.Generator, layout: EpisodeLayout, n_steps: int = 1000) -> Episode:
+    """Random observations within what ingest accepts of a real trial (its ranges)."""
     poses = np.zeros((n_steps + 1, 7), np.float32)
     poses[:, 6] = 1.0
     poses[:, 0] = np.cumsum(rng.uniform(0, 0.01, n_steps + 1))
+    observations = rng.uniform(layout.observation_low, layout.observation_high, (n_steps + 1, layout.n_obs))
+    if layout.yaw_index is not None:
+        observations[0, layout.yaw_index] = 0.0  # yaw counts from the start's heading
     return Episode(
-        observations=rng.normal(size=(n_steps + 1, 43)).astype(np.float32),
+        observations=observations.astype(np.float32),
         actions=rng.uniform(-1, 1, (n_steps, 18)).astype(np.float32),
         rewards=np.zeros(n_steps, np.float32),
         terminated=False,
@@ -42,20 +46,23 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp) / "runs"
-        folder.mkdir()
-        paths = []
-        for i in range(args.files):
-            path = folder / f"episode-{i:03d}.npz"
-            write_episode_file(
-                path, episode(rng), {"robot": "daisy", "design_id": 1}, 20.0, with_rewards=False
-            )
-            paths.append(path)
         with init_project(Path(tmp) / "lab", robot="daisy", seed=0, preset="paper") as project:
             start_design(project, project.design_space.original().as_dict(), "initial")
+            layout = episode_layout(project)
+            folder = Path(tmp) / "runs"
+            folder.mkdir()
+            paths = []
+            for i in range(args.files):
+                path = folder / f"episode-{i:03d}.npz"
+                write_episode_file(
+                    path, episode(rng, layout), {"robot": "daisy", "design_id": 1}, 20.0, with_rewards=False
+                )
+                paths.append(path)
             import_files(project, paths[:1], train=False)  # warm up imports and caches
             started = time.perf_counter()
             report = import_files(project, paths[1:], train=False)
+            if not report.imported:
+                raise SystemExit(f"no file was imported: {report.rejected[:1]}")
             per_file = (time.perf_counter() - started) / len(report.imported)
             print(
                 f"validate + store a 1000-step episode file (no training): {per_file * 1e3:.1f} ms "

@@ -24,7 +24,7 @@ smoke buffer_rebuild --transitions 20000
 smoke design_opt --reference-iterations 1 --iterations 3
 smoke export_parts --repeats 1
 smoke hebi_loop --steps 100
-smoke ingest --files 2
+smoke ingest --files 6
 smoke recording_overhead --episodes 1
 smoke sac_updates --updates 5 --repeats 1
 smoke sim_speed --steps 50 --rounds 1
