@@ -21,7 +21,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from learning import VERDICT_FAILED, parse_setting, run_seeds
+from learning import parse_setting, run_seeds, seeds_verdict
 
 POPULATION_EPISODES = 3
 TARGET_RETURN, TARGET_FORWARD_M, LAST_N = 100.0, 15.0, 6
@@ -83,13 +83,12 @@ def main() -> int:
         print(
             f"{result['seed']:>4}  {mean_return:>22.1f}  {mean_forward:>14.2f}  {str(is_steady):>6}  {proposal}"
         )
-    needed = math.ceil(TARGET_SHARE * len(seeds))
-    passed = n_learning >= needed
-    print(
-        f"seeds with >= {TARGET_RETURN:g} return and >= {TARGET_FORWARD_M:g} m over the last {LAST_N}, "
-        f"steady: {n_learning} of {len(seeds)} (target: {needed}); verdict: {'pass' if passed else 'FAIL'}"
+    return seeds_verdict(
+        n_learning,
+        len(seeds),
+        TARGET_SHARE,
+        f"with >= {TARGET_RETURN:g} return and >= {TARGET_FORWARD_M:g} m over the last {LAST_N}, steady",
     )
-    return 0 if passed else VERDICT_FAILED
 
 
 if __name__ == "__main__":

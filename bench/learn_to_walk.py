@@ -16,12 +16,11 @@ the full budget: run it in the background.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import tempfile
 from pathlib import Path
 
-from learning import VERDICT_FAILED, parse_setting, run_seeds
+from learning import parse_setting, run_seeds, seeds_verdict
 
 TARGET_FORWARD_M = 1.0
 TARGET_HEADING_RAD = 0.3
@@ -75,13 +74,12 @@ def main() -> int:
             f"{result['seed']:>4}  {best['forward_m']:>16.3f}  {best['heading_change_rad']:>24.3f}  "
             f"{best['train_episodes']:>10}  {best['fell']}"
         )
-    needed = math.ceil(TARGET_SHARE * len(seeds))
-    passed = n_walking >= needed
-    print(
-        f"seeds reaching {TARGET_FORWARD_M} m with at most {TARGET_HEADING_RAD} rad of heading change: "
-        f"{n_walking} of {len(seeds)} (target: {needed}); verdict: {'pass' if passed else 'FAIL'}"
+    return seeds_verdict(
+        n_walking,
+        len(seeds),
+        TARGET_SHARE,
+        f"reaching {TARGET_FORWARD_M} m with at most {TARGET_HEADING_RAD} rad of heading change",
     )
-    return 0 if passed else VERDICT_FAILED
 
 
 if __name__ == "__main__":

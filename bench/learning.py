@@ -6,6 +6,7 @@ not fork well), each with its share of the cores for torch."""
 from __future__ import annotations
 
 import json
+import math
 import multiprocessing
 import os
 import time
@@ -15,6 +16,17 @@ from pathlib import Path
 from typing import Any
 
 VERDICT_FAILED = 3  # the exit status of a benchmark that ran and missed its target
+
+
+def seeds_verdict(n_passed: int, n_seeds: int, share: float, what: str) -> int:
+    """Print how many seeds met `what` against the `share` of them the target asks, and return
+    the benchmark's exit status (0, or VERDICT_FAILED)."""
+    needed = math.ceil(share * n_seeds)
+    passed = n_passed >= needed
+    print(
+        f"seeds {what}: {n_passed} of {n_seeds} (target: {needed}); verdict: {'pass' if passed else 'FAIL'}"
+    )
+    return 0 if passed else VERDICT_FAILED
 
 
 def parse_setting(text: str) -> tuple[str, Any]:
