@@ -111,18 +111,6 @@ class SAC:
         return self._adams
 
     @property
-    def actor_optimizer(self) -> torch.optim.Adam:
-        return self._optimizers()[0]
-
-    @property
-    def q_optimizer(self) -> torch.optim.Adam:
-        return self._optimizers()[1]
-
-    @property
-    def alpha_optimizer(self) -> torch.optim.Adam:
-        return self._optimizers()[2]
-
-    @property
     def alpha(self) -> torch.Tensor:
         return self.log_alpha.detach().exp()
 
@@ -137,14 +125,15 @@ class SAC:
     def compiled_update(self, batch: Batch) -> dict[str, float]:
         """The update as one compiled graph; the noise is drawn here, in the reference's order."""
         if self._tensors is None:
+            actor_adam, q_adam, alpha_adam = self._optimizers()
             self._tensors = UpdateTensors(
                 Layers.of(self.actor.trunk),
                 Layers.of(self.qf),
                 Layers.of(self.qf_target),
                 self.log_alpha.detach(),
-                AdamState.of(self.actor_optimizer),
-                AdamState.of(self.q_optimizer),
-                AdamState.of(self.alpha_optimizer),
+                AdamState.of(actor_adam),
+                AdamState.of(q_adam),
+                AdamState.of(alpha_adam),
             )
         cfg = self.config
         constants = UpdateConstants(
@@ -166,6 +155,7 @@ class SAC:
 
     def autograd_update(self, batch: Batch) -> dict[str, float]:
         cfg = self.config
+        actor_adam, q_adam, alpha_adam = self._optimizers()
         alpha = self.alpha
         # 1. target: r + gamma * (1 - done) * (min_i Q_target_i(s', a') - alpha * log pi(a'|s'))
         with torch.no_grad():
@@ -177,26 +167,26 @@ class SAC:
         # 2. critic loss: both critics regress on the same target, in one batched pass
         qf_values = self.qf(torch.cat([batch.obs, batch.actions], -1)).float()
         qf_loss = (qf_values - next_q_value).pow(2).mean(dim=(1, 2)).sum()
-        self.q_optimizer.zero_grad(set_to_none=True)
+        q_adam.zero_grad(set_to_none=True)
         qf_loss.backward()
         clamp_gradients(self._qf_parameters, cfg.grad_clip)
-        self.q_optimizer.step()
+        q_adam.step()
 
         # 3. actor loss: alpha * log pi(a|s) - min_i Q_i(s, a), a ~ pi(.|s); critic weights held
         actions, log_pi = self.actor.sample(batch.obs, self.generator)
         qf_pi = self.qf(torch.cat([batch.obs, actions], -1), detach_params=True).float().min(0).values
         actor_loss = (alpha * log_pi - qf_pi).mean()
-        self.actor_optimizer.zero_grad(set_to_none=True)
+        actor_adam.zero_grad(set_to_none=True)
         actor_loss.backward()
         clamp_gradients(self._actor_parameters, cfg.grad_clip)
-        self.actor_optimizer.step()
+        actor_adam.step()
 
         # 4. temperature loss (only with automatic entropy tuning)
         if cfg.auto_alpha:
             alpha_loss = -(self.log_alpha.exp() * (log_pi.detach() + self.target_entropy)).mean()
-            self.alpha_optimizer.zero_grad(set_to_none=True)
+            alpha_adam.zero_grad(set_to_none=True)
             alpha_loss.backward()
-            self.alpha_optimizer.step()
+            alpha_adam.step()
 
         # 5. Polyak update of the target critics
         with torch.no_grad():
