@@ -20,9 +20,10 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	bash scripts/demo.sh
 
-# two workers, a test file each at a time (its fixtures are built once); `pytest -n 0` runs serially
+# two workers, a test file each at a time (its fixtures are built once), the 15 slowest listed;
+# `pytest -n 0` runs serially
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --durations=15
 
 lint: $(STAMP)
 	$(BIN)/ruff check coadapt_lab tests bench
