@@ -61,6 +61,7 @@ def run_seed(job: dict[str, Any]) -> dict[str, Any]:
     from coadapt_lab.adapters.registry import adapter_name_for, open_adapter
     from coadapt_lab.ingest import run_trials
     from coadapt_lab.project import Project, init_project, start_design
+    from coadapt_lab.robot import RobotModel
 
     seed, robot = job["seed"], job["robot"]
     project_root = Path(job["root"]) / f"seed{seed}"
@@ -77,7 +78,8 @@ def run_seed(job: dict[str, Any]) -> dict[str, Any]:
     def on_stored(episode_id: int, design_id: int, episode: Any) -> None:
         if episode.purpose != "eval":
             return
-        walk = task.summary(episode.base_poses)
+        model = RobotModel(project.built_design(project.store.design(design_id)), robot)
+        walk = task.summary(episode.base_poses, model.root_clearance(episode.base_poses))
         row = {
             "seed": seed,
             "train_episodes": project.store.counts()[design_id][0],

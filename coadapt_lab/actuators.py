@@ -7,6 +7,13 @@ at rest, none at top speed, braking beyond it: a load cannot drive a geared moto
 top speed). Against the motion only the output limit applies. The commanded target itself moves towards
 each new command at no more than the joint's top speed, as a real command stream would: a policy
 cannot ask a joint to jump a radian in one 50 ms step.
+
+An explicit torque is only as good as the physics step it is held for. On a light segment the
+torque-speed line's slope (peak torque / top speed) and the controller's gains act as a damping
+and a spring far stiffer than a 240 Hz step can integrate: the joint's speed flips sign at every
+step ("chatter"), energy appears from nowhere. `stable_substeps` divides each control step finely
+enough for every joint, from the joint's effective inertia; HEBI's modules close the loop in
+firmware at about 1 kHz, so a finer step is closer to the robot, not further from it.
 """
 
 from __future__ import annotations
@@ -18,6 +25,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from coadapt_lab.robot import RobotModel
+
+LINE_STEP_LIMIT = 1.9  # (peak / top speed) * h / I: below the explicit damping's limit of 2
+CONTROLLER_STEP_LIMIT = 0.5  # (kp * h^2 + damping * h) / I
+MAX_SUBSTEPS = 96  # 1,920 Hz at 20 Hz control: enough for every design of Daisy's space
 
 
 @dataclass(frozen=True)
@@ -40,6 +51,25 @@ class PositionActuators:
             peak_torque=np.array([a.peak_torque for a in actuators]),
             max_speed=np.array([a.max_speed for a in actuators]),
         )
+
+    def stable_substeps(self, inertias: np.ndarray, control_hz: float, at_least: int) -> int:
+        """The physics steps per control step that integrate every joint's controller stably:
+        at least `at_least`, more where a joint's effective inertia (kg*m^2, about its axis with the
+        rest of the body free) is too light for the step h. Semi-implicit Euler on I*dv = tau*h
+        keeps a damping c from flipping the speed's sign while c*h/I < 1 and is stable while it
+        is below 2; the torque-speed line is a damping of peak/top, allowed up to
+        LINE_STEP_LIMIT. The controller's spring and damping together, (kp*h^2 + damping*h)/I, are
+        held to CONTROLLER_STEP_LIMIT, which keeps their response well below the step's rate (the
+        limits are measured by bench/physics_audit.py: chatter below 2 % on every design)."""
+        line = self.peak_torque / self.max_speed
+        n = max(1, at_least)
+        while True:
+            h = 1.0 / (control_hz * n)
+            line_ok = np.all(line * h / inertias <= LINE_STEP_LIMIT)
+            controller_ok = np.all((self.kp * h * h + self.damping * h) / inertias <= CONTROLLER_STEP_LIMIT)
+            if (line_ok and controller_ok) or n >= MAX_SUBSTEPS:
+                return n
+            n += 1
 
     @functools.cached_property
     def _per_joint(self) -> tuple[tuple[float, float, float, float, float], ...]:

@@ -87,7 +87,9 @@ class ProposalConfig:
     min_episodes_to_exploit: int = 10
     length_resolution: float = 0.0  # m; 0 = continuous
     infeasible_distance: float = 0.05  # in the [-1, 1]-scaled design space
-    support_check: bool = True  # propose only designs that stand and hold a tripod (a quasi-static check: support.py)
+    support_check: bool = (
+        True  # propose only designs that stand and hold a tripod (a quasi-static check: support.py)
+    )
     min_clearance: float = 0.05  # m, least gap under the chassis standing (all legs; a gait group)
 
 
@@ -456,6 +458,7 @@ RANGES = (
     ("proposal", "min_clearance", 0.0, 1.0),
     ("task", "fall_height", 0.0, 100.0),
     ("task", "flip_up_z", -1.0, 1.0),
+    ("task", "touch_clearance", 0.0, 1.0),
     ("task", "step_scale", 1e-6, 100.0),
     ("task", "scale", 1e-6, 100.0),
     ("task", "turn_penalty", 0.0, 1e4),

@@ -21,6 +21,7 @@ from coadapt_lab.episode_file import EpisodeLayout, read_episode_file, write_epi
 from coadapt_lab.episodes import Episode
 from coadapt_lab.errors import AdapterError, InvalidDesign, InvalidEpisode, LabError, write_failure
 from coadapt_lab.project import Project
+from coadapt_lab.robot import RobotModel
 from coadapt_lab.rollout import run_episode
 from coadapt_lab.store import DesignRow, design_label, episode_label
 
@@ -32,8 +33,6 @@ EpisodeHook = Callable[[int, int, Episode], None]  # (episode id, design id, epi
 
 def episode_layout(project: Project) -> EpisodeLayout:
     """The observation and action sizes of the project's robot (its adapter spec)."""
-    from coadapt_lab.robot import RobotModel
-
     model = RobotModel(project.design_space.original(), project.config.project.robot)
     names = model.observation_names
     low, high = observation_ranges(model, project.design_space)
@@ -87,8 +86,12 @@ def store_episode(
 ) -> int:
     """One transaction: the episode, the design made active, its as-built vector, an event."""
     store = project.store
+    clearance = None
+    if episode.base_poses is not None:  # a chassis that touches the ground is a fall
+        model = RobotModel(project.built_design(store.design(design_id)), project.config.project.robot)
+        clearance = model.root_clearance(episode.base_poses)
     with store.db.atomic():
-        episode_id = store.add_episode(design_id, episode, project.config.task)
+        episode_id = store.add_episode(design_id, episode, project.config.task, clearance)
         if store.design(design_id).status == "proposed":
             store.set_design_status(design_id, "active")
         if as_built is not None:

@@ -200,7 +200,7 @@ def _log_episode(
         rec.send_columns(f"{path}/target", indexes=actions, columns=rr.Scalars.columns(scalars=targets[:, j]))
         measured = episode.observations[:, j].astype(np.float64)
         rec.send_columns(f"{path}/measured", indexes=states, columns=rr.Scalars.columns(scalars=measured))
-    _log_facts_and_events(rec, episode, poses, task, rate)
+    _log_facts_and_events(rec, episode, poses, task, rate, model)
 
 
 def _log_body(
@@ -264,10 +264,12 @@ def _log_rewards(rec: rr.RecordingStream, prefix: str, episode: Episode, actions
 
 
 def _log_facts_and_events(
-    rec: rr.RecordingStream, episode: Episode, poses: np.ndarray, task: Any, rate: float
+    rec: rr.RecordingStream, episode: Episode, poses: np.ndarray, task: Any, rate: float, model: RobotModel
 ) -> None:
     """The episode's facts as a document, and its fall and its end as events on the timeline."""
-    walk = task.summary(poses.astype(np.float64)) if episode.base_poses is not None else None
+    poses = poses.astype(np.float64)
+    clearance = model.root_clearance(poses)
+    walk = task.summary(poses, clearance) if episode.base_poses is not None else None
     facts = [
         f"- {episode.purpose} episode, {episode.source}, policy {episode.metadata.get('policy', 'recorded')}",
         f"- {episode.n_steps} steps at {rate:g} Hz ({episode.n_steps / rate:g} s), return {episode.episode_return:.2f}",
@@ -277,17 +279,11 @@ def _log_facts_and_events(
         facts.append(f"- forward {walk.forward_m:.3f} m, heading change {walk.heading_change_rad:+.3f} rad")
         facts.append(f"- {'FELL' if walk.fell else 'stayed up'}")
     rec.log("episode", rr.TextDocument("\n".join(facts), media_type="text/markdown"), static=True)
-    fall_height = getattr(task, "fall_height", None)
-    if episode.base_poses is not None and fall_height is not None:
-        low = np.flatnonzero(poses[:, 2] < fall_height)
-        if len(low):
-            _event(
-                rec,
-                int(low[0]),
-                rate,
-                f"fell: base {poses[low[0], 2]:.3f} m high, below {fall_height:g} m",
-                "WARN",
-            )
+    if episode.base_poses is not None:
+        down = np.flatnonzero(task.fallen(poses, clearance))
+        if len(down):
+            step = int(down[0])
+            _event(rec, step, rate, f"fell: {task.fall_reason(poses[step], clearance[step])}", "WARN")
     _event(
         rec, episode.n_steps, rate, f"end: {end_reason(episode)}", "WARN" if episode.terminated else "INFO"
     )

@@ -110,6 +110,18 @@ def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
     return _rot_z(yaw) @ _rot_y(pitch) @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
+def matrix_rpy(rotation: np.ndarray) -> tuple[float, float, float]:
+    """The URDF roll, pitch, yaw of a rotation matrix (`rpy_matrix`'s inverse); at a pitch of
+    +-pi/2, where roll and yaw turn about the same axis, all of the turn goes to yaw."""
+    r = np.asarray(rotation, dtype=np.float64)
+    pitch = math.asin(max(-1.0, min(1.0, -r[2, 0])))
+    if abs(r[2, 0]) > 1.0 - 1e-12:
+        roll, yaw = 0.0, math.atan2(-r[0, 1], r[1, 1])
+    else:
+        roll, yaw = math.atan2(r[2, 1], r[2, 2]), math.atan2(r[1, 0], r[0, 0])
+    return roll + 0.0, pitch + 0.0, yaw + 0.0  # + 0.0: no "-0" in the URDF text
+
+
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """(x, y, z, w) quaternion to a rotation matrix."""
     x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
@@ -347,6 +359,32 @@ class RobotModel:
         up = (positions - stand) / np.maximum(self.action_high - stand, 1e-9)
         down = (positions - stand) / np.maximum(stand - self.action_low, 1e-9)
         return np.clip(np.where(positions >= stand, up, down), -1.0, 1.0)
+
+    def root_clearance(self, base_poses: np.ndarray) -> np.ndarray:
+        """(T,) height (m) above the ground (z = 0) of the lowest point of the root link's
+        colliding shapes, for (T, 7) poses (x, y, z, qx, qy, qz, qw) of its frame: about zero
+        where the chassis touches the ground, whatever its centre's height (a tilted chassis
+        drags on a corner)."""
+        poses = np.atleast_2d(np.asarray(base_poses, dtype=np.float64))
+        x, y, z, w = (poses[:, 3:7] / np.linalg.norm(poses[:, 3:7], axis=1, keepdims=True)).T
+        # the world z of each root-frame axis: the third row of the rotation matrix, (T, 3)
+        up_row = np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1)
+        lowest = np.full(len(poses), np.inf)
+        for shape in self.link(self.description.root).shapes:
+            if not shape.collides:
+                continue
+            centre = poses[:, 2] + up_row @ np.asarray(shape.origin)
+            axes_z = up_row @ rpy_matrix(shape.rpy)  # the world z of the shape's own axes
+            if shape.kind == "box":
+                reach = np.abs(axes_z) @ (0.5 * np.asarray(shape.size))
+            elif shape.kind == "cylinder":  # along its x
+                radius, length = shape.size
+                along = np.clip(np.abs(axes_z[:, 0]), 0.0, 1.0)
+                reach = 0.5 * length * along + radius * np.sqrt(1.0 - along * along)
+            else:
+                reach = np.full(len(poses), shape.size[0])
+            lowest = np.minimum(lowest, centre - reach)
+        return lowest
 
     def forward_kinematics(
         self, joint_positions: np.ndarray, base_pose: np.ndarray | None = None

@@ -93,11 +93,13 @@ def m001_initial_schema(db: sqlite_utils.Database) -> None:
 WALK_COLUMNS = {name: float for name in WalkSummary._fields} | {"fell": int}
 
 
-def _walk_row(base_poses: np.ndarray | None, task: Task = WalkForward()) -> dict[str, Any]:
+def _walk_row(
+    base_poses: np.ndarray | None, task: Task = WalkForward(), clearance: np.ndarray | None = None
+) -> dict[str, Any]:
     """The walk figures of an episode as columns (NULL without base poses)."""
     if base_poses is None or len(base_poses) < 2:
         return dict.fromkeys(WALK_COLUMNS)
-    walk = task.summary(base_poses)
+    walk = task.summary(base_poses, clearance)
     return {**walk._asdict(), "fell": int(walk.fell)}
 
 
@@ -344,8 +346,16 @@ class Store:
         sql = " union all ".join(f"select max(id) from {t}" for t in tables)
         return 1 + max((r[0] or 0) for r in self.db.execute(sql).fetchall())
 
-    def add_episode(self, design_id: int, episode: Episode, task: Task = WalkForward()) -> int:
-        """Store an episode with its walk figures (falls judged by `task`); returns its id."""
+    def add_episode(
+        self,
+        design_id: int,
+        episode: Episode,
+        task: Task = WalkForward(),
+        clearance: np.ndarray | None = None,
+    ) -> int:
+        """Store an episode with its walk figures (falls judged by `task`, with the root's
+        clearance above the ground at each base pose where the robot model is known); returns
+        its id."""
         arrays = episode.arrays()
         layout = {k: {"dtype": str(a.dtype), "shape": list(a.shape)} for k, a in arrays.items()}
         row: dict[str, Any] = {
@@ -361,7 +371,7 @@ class Store:
             "sha256": episode.sha256(),
             "arrays": json.dumps(layout),
             "metadata": json.dumps(episode.metadata),
-            **_walk_row(episode.base_poses, task),
+            **_walk_row(episode.base_poses, task, clearance),
         }
         for name in ARRAY_NAMES:
             row[name] = arrays[name].tobytes() if name in arrays else None

@@ -54,7 +54,7 @@ class WalkSummary(NamedTuple):
     heading_change_rad: float  # signed change of heading (yaw in the ground plane), start to end
     mean_height_m: float  # chassis centre above the ground
     min_height_m: float
-    fell: bool  # the chassis came down to `fall_height` or the body flipped at some step
+    fell: bool  # at some step: the chassis touched the ground, came down to `fall_height`, or flipped
 
 
 def heading_angles(quaternions: np.ndarray) -> np.ndarray:
@@ -84,6 +84,7 @@ class Task:
     kind: ClassVar[str]
     fall_height: float = 0.08  # m: a root this low counts as fallen
     flip_up_z: float = 0.3  # the body counts as flipped when its up axis' z falls below this
+    touch_clearance: float = 0.005  # m: a root shape this close to the ground touches it (a fall)
 
     def rewards(self, base_poses: np.ndarray, control_hz: float) -> np.ndarray:
         """(T,) float32 rewards from (T+1, 7) base poses taken at `control_hz`."""
@@ -95,19 +96,37 @@ class Task:
         x, y, z, w = orientation
         return 1 - 2 * (x * x + y * y) / (x * x + y * y + z * z + w * w) < self.flip_up_z
 
-    def summary(self, base_poses: np.ndarray) -> WalkSummary:
-        """The walk figures of one trial from its (T+1, 7) base poses."""
+    def fallen(self, base_poses: np.ndarray, clearance: np.ndarray | None = None) -> np.ndarray:
+        """(T+1,) whether the body is down at each of its (T+1, 7) base poses: flipped, its root
+        below `fall_height`, or, given the root's `clearance` (`RobotModel.root_clearance`),
+        touching the ground: a chassis that drags is down, whatever its centre's height."""
+        poses = np.asarray(base_poses, dtype=np.float64)
+        down = (up_z(poses[:, 3:7]) < self.flip_up_z) | (poses[:, 2] < self.fall_height)
+        if clearance is not None:
+            down |= np.asarray(clearance) <= self.touch_clearance
+        return down
+
+    def fall_reason(self, pose: np.ndarray, clearance: float) -> str:
+        """Why the body counts as down at one (7,) base pose with its root's clearance (m)."""
+        if up_z(pose[3:7]) < self.flip_up_z:
+            return "flipped"
+        if pose[2] < self.fall_height:
+            return f"base {pose[2]:.3f} m high, below {self.fall_height:g} m"
+        return f"the chassis touches the ground (its lowest point {1000 * clearance:+.0f} mm)"
+
+    def summary(self, base_poses: np.ndarray, clearance: np.ndarray | None = None) -> WalkSummary:
+        """The walk figures of one trial from its (T+1, 7) base poses (and its root's clearance
+        above the ground where the robot model is known: `fallen`)."""
         poses = np.asarray(base_poses, dtype=np.float64)
         forward = float((poses[-1, :3] - poses[0, :3]) @ heading(poses[0, 3:7]))
         turn = wrap_angle(heading_angles(poses[-1, 3:7]) - heading_angles(poses[0, 3:7]))
         heights = poses[:, 2]
-        flipped = bool(np.any(up_z(poses[:, 3:7]) < self.flip_up_z))
         return WalkSummary(
             forward_m=forward,
             heading_change_rad=float(turn),
             mean_height_m=float(heights.mean()),
             min_height_m=float(heights.min()),
-            fell=bool(flipped or heights.min() < self.fall_height),
+            fell=bool(self.fallen(poses, clearance).any()),
         )
 
 

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import hashlib
+import math
 import tempfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from coadapt_lab.files import atomic_write_bytes
 from coadapt_lab.resources import robot_description_path
-from coadapt_lab.robot import Link, RobotModel, Shape
+from coadapt_lab.robot import Link, RobotModel, Shape, matrix_rpy, rpy_matrix
 
 
 def _urdf_name(name: str) -> str:
@@ -26,9 +27,10 @@ def _geometry(shape: Shape) -> tuple[str, tuple[float, ...]]:
         return f'<box size="{" ".join(f"{v:.9g}" for v in shape.size)}"/>', shape.rpy
     if shape.kind == "cylinder":
         radius, length = shape.size
-        roll, pitch, yaw = shape.rpy
-        # A URDF cylinder runs along z; pitch it by pi/2 onto x, then apply the shape's yaw.
-        return f'<cylinder radius="{radius:.9g}" length="{length:.9g}"/>', (roll, 1.5707963267948966, yaw)
+        # A URDF cylinder runs along z: turn z onto x (a quarter turn about y), then turn x as
+        # the shape's rpy does
+        onto_x = rpy_matrix(shape.rpy) @ rpy_matrix((0.0, math.pi / 2, 0.0))
+        return f'<cylinder radius="{radius:.9g}" length="{length:.9g}"/>', matrix_rpy(onto_x)
     return f'<sphere radius="{shape.size[0]:.9g}"/>', shape.rpy
 
 

@@ -6,6 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from coadapt_lab.adapters.checker import check_adapter
+from coadapt_lab.adapters.physics_probe import watch_random_actions
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.adapters.registry import available_adapters, load_adapter
 from coadapt_lab.config import SimConfig
@@ -65,18 +66,39 @@ def test_a_scripted_tripod_gait_walks_forward_for_ten_seconds(sim, name):
 
 
 @pytest.mark.parametrize("corner", ["low", "high", "mixed"])
-def test_designs_at_the_bounds_simulate_ten_seconds_without_exploding(corner):
+def test_designs_at_the_bounds_simulate_ten_seconds_of_random_actions_stably(corner):
+    """The corners of the space under random actions: no joint chatters (its speed change
+    flipping sign by over 1 rad/s each way on consecutive physics steps), no energy from nowhere,
+    and the chassis of the all-short design stays clear of the ground (at 240 Hz it chattered on
+    99 % of steps and lay on the ground)."""
     values = {
         "low": SPACE.low,
         "high": SPACE.high,
         "mixed": np.where(np.arange(9) % 2, SPACE.low, SPACE.high),
     }
-    sim = PyBulletSimAdapter(SimConfig(terminate_on_flip=False, terminate_on_chassis_contact=False))
-    rng = np.random.default_rng(0)
-    _, observations, _ = rollout(sim, SPACE.validate(values[corner]), 200, lambda t: rng.uniform(-1, 1, 18))
+    sim = PyBulletSimAdapter(SimConfig(episode_steps=200))
+    sim.mount(SPACE.validate(values[corner]))
+    probe, poses = watch_random_actions(sim, 0)
+    clearance = sim.model.root_clearance(poses)
     sim.close()
-    assert len(observations) == 201 and np.all(np.isfinite(observations))
-    assert np.all(np.abs(observations[:, 18:36]) < 50), "joint speeds blew up"
+    assert np.all(np.isfinite(poses))
+    assert probe.chatter_share < 0.02
+    assert probe.largest_excess < 1.0  # J in one control step beyond the motors' work
+    if corner == "low":
+        assert clearance.min() > sim.task.touch_clearance, "the chassis touched the ground"
+
+
+def test_the_physics_step_is_divided_only_where_a_design_needs_it():
+    """The stock design keeps the configured 240 Hz (and its speed); the all-short one, whose
+    lower segments are light, gets a step fine enough for them."""
+    sim = PyBulletSimAdapter(SimConfig())
+    sim.mount(SPACE.original())
+    stock = sim.physics_hz
+    sim.mount(SPACE.validate(SPACE.low))
+    short = sim.physics_hz
+    sim.close()
+    assert stock == 240.0
+    assert short > 4 * stock and short % 20.0 == 0.0  # whole physics steps per control step
 
 
 ACTIONS = np.random.default_rng(7).uniform(-1, 1, (40, 18))

@@ -83,3 +83,28 @@ def test_urdf_is_cached_per_design(tmp_path):
     assert urdf_path(a, tmp_path) == urdf_path(a, tmp_path)
     assert urdf_path(a, tmp_path) != urdf_path(b, tmp_path)
     assert urdf_path(a, tmp_path).read_text() == urdf_text(a)
+
+
+@pytest.mark.parametrize("robot", ["daisy", "half-cheetah", "walker", "hopper"])
+def test_the_root_clearance_is_the_distance_pybullet_finds_from_the_root_to_the_ground(robot):
+    """An independent check of the root's shapes and of their URDF orientation (a pitched
+    capsule once came out along x): at random root poses, the lowest point of the root's shapes
+    is as far above the ground as PyBullet's closest points put the root link."""
+    from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
+
+    sim = PyBulletSimAdapter(robot=robot)
+    sim.mount(sim.design_space.original())
+    sim.reset(0)
+    p, rng = sim._client, np.random.default_rng(0)
+    for _ in range(10):
+        if sim.model.planar:
+            for joint, q in zip(sim._planar_ids, (0.0, rng.uniform(0.1, 1.0), rng.uniform(-1.5, 1.5))):
+                p.resetJointState(sim._body, joint, q, 0.0)
+        else:
+            tilt = p.getQuaternionFromEuler(rng.uniform(-0.8, 0.8, 3))
+            p.resetBasePositionAndOrientation(sim._body, [0, 0, rng.uniform(0.05, 0.4)], tilt)
+        position, orientation, _, _ = sim._root_state()
+        clearance = sim.model.root_clearance(np.array([[*position, *orientation]]))[0]
+        closest = p.getClosestPoints(sim._body, sim._plane, 2.0, linkIndexA=sim._root)
+        assert clearance == pytest.approx(min(c[8] for c in closest), abs=0.002)
+    sim.close()

@@ -4,6 +4,8 @@ walk figures a lab judges a trial by."""
 import numpy as np
 import pytest
 
+from coadapt_lab.designs import DesignSpace
+from coadapt_lab.robot import RobotModel
 from coadapt_lab.tasks import WalkForward
 
 UPRIGHT = 0.24  # m, the stock chassis height
@@ -60,3 +62,18 @@ def test_a_flipped_body_counts_as_a_fall():
     poses = poses_along_x(np.zeros(3))
     poses[-1, 3:7] = [1.0, 0.0, 0.0, 0.0]  # rolled upside down
     assert WalkForward().summary(poses).fell
+
+
+def test_a_chassis_that_touches_the_ground_is_a_fall_whatever_its_centre_height():
+    """Rolled 0.5 rad with its centre at 0.1 m (above the 0.08 m fall height), Daisy's 0.30 m
+    wide chassis has a corner in the ground; level at the same height it is 6 cm clear."""
+    model = RobotModel(DesignSpace.for_robot("daisy").original())
+    task = WalkForward()
+    level = poses_along_x(np.linspace(0.0, 0.5, 11), z=np.full(11, 0.1))
+    rolled = level.copy()
+    rolled[5:, 3:7] = [np.sin(0.25), 0.0, 0.0, np.cos(0.25)]  # about x by 0.5 rad
+    assert not task.summary(level, model.root_clearance(level)).fell
+    assert model.root_clearance(level).min() == pytest.approx(0.06)
+    walk = task.summary(rolled, model.root_clearance(rolled))
+    assert walk.fell and walk.min_height_m > task.fall_height
+    assert not task.summary(rolled).fell  # the centre height alone misses it

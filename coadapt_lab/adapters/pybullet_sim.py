@@ -2,11 +2,13 @@
 HEBI Daisy hexapod, the paper's planar Half-Cheetah, Walker and Hopper, a lab's own robot.
 
 The body comes from the robot model's URDF; a planar robot's root hangs from the world by two
-sliders and a hinge (urdf.py), a floating one is free. Physics at 240 Hz, position commands at 20 Hz (both configurable). Actions in [-1, 1] map to joint
-targets through the robot model (0 = stand pose). Every physics step applies the torque of each
-joint's position controller (`coadapt_lab.actuators`: HEBI's gains, output limits and the motors'
-torque-speed line), with the target rate-limited to the joint's top speed; limits are never raised
-to make a design work.
+sliders and a hinge (urdf.py), a floating one is free. Position commands at the control rate (20 Hz
+on Daisy), physics at 240 Hz or finer: a design whose light joints cannot be integrated stably at
+the configured step gets a divided one (`PositionActuators.stable_substeps`). Actions in [-1, 1]
+map to joint targets through the robot model (0 = stand pose). Every physics step applies the
+torque of each joint's position controller (`coadapt_lab.actuators`: HEBI's gains, output limits
+and the motors' torque-speed line), with the target rate-limited to the joint's top speed; limits
+are never raised to make a design work.
 """
 
 from __future__ import annotations
@@ -62,7 +64,10 @@ class PyBulletSimAdapter:
         self.robot = robot
         self.task = robot_description(robot).task
         self.design_space = DesignSpace.for_robot(robot)
-        self.n_substeps = max(1, round(self.config.physics_hz / self.config.control_hz))
+        self.n_substeps = max(
+            1, round(self.config.physics_hz / self.config.control_hz)
+        )  # mount() may divide it
+        self.physics_hz = self.config.control_hz * self.n_substeps
         original = RobotModel(self.design_space.original(), robot)
         self.spec = AdapterSpec(
             observation_names=original.observation_names,
@@ -91,7 +96,6 @@ class PyBulletSimAdapter:
         self._calls = _BoundCalls.of(p)
         p.resetSimulation()
         p.setGravity(0, 0, -GRAVITY)
-        p.setTimeStep(1.0 / self.config.physics_hz)
         p.setPhysicsEngineParameter(numSolverIterations=self.config.solver_iterations, enableConeFriction=0)
         plane_shape = p.createCollisionShape(pybullet.GEOM_PLANE)
         self._plane = p.createMultiBody(0, plane_shape)
@@ -125,7 +129,31 @@ class PyBulletSimAdapter:
         # every torque itself
         free = self._joint_ids + self._planar_ids
         p.setJointMotorControlArray(self._body, free, pybullet.VELOCITY_CONTROL, forces=[0.0] * len(free))
+        # the physics step: the configured one, divided where a light joint needs it
+        configured = max(1, round(self.config.physics_hz / self.config.control_hz))
+        self.n_substeps = self.actuators.stable_substeps(
+            self._effective_inertias(), self.config.control_hz, configured
+        )
+        self.physics_hz = self.config.control_hz * self.n_substeps
+        p.setTimeStep(1.0 / self.physics_hz)
         self._ready = False
+
+    def _effective_inertias(self) -> np.ndarray:
+        """Each actuated joint's effective inertia (kg*m^2) at the stand pose with the rest of
+        the body free (a floating base included): 1 / (M^-1)_ii of PyBullet's joint-space mass
+        matrix M, the inertia a torque on that joint alone meets in flight. A foot on the ground
+        only adds to it, so this is the light case the step must handle."""
+        assert self.model is not None
+        p, body = self._client, self._body
+        movable = [
+            j for j in range(p.getNumJoints(body)) if p.getJointInfo(body, j)[2] != pybullet.JOINT_FIXED
+        ]
+        positions = dict(zip(self._joint_ids, self.model.stand_pose.tolist()))
+        mass_matrix = np.array(p.calculateMassMatrix(body, [positions.get(j, 0.0) for j in movable]))
+        base_dofs = len(mass_matrix) - len(movable)  # 6 on a floating base, 0 on a fixed one
+        column = {j: base_dofs + i for i, j in enumerate(movable)}
+        inverse_diagonal = np.diag(np.linalg.inv(mass_matrix))
+        return 1.0 / inverse_diagonal[[column[j] for j in self._joint_ids]]
 
     def close(self) -> None:
         if self._client is not None:
@@ -181,7 +209,7 @@ class PyBulletSimAdapter:
             raise AdapterError(f"{self.robot} simulation: action contains NaN or inf")
         n_clipped = sum(1 for a in values if abs(a) > 1.0)
         commanded = self.model.joint_targets(values)
-        dt = 1.0 / self.config.physics_hz
+        dt = 1.0 / self.physics_hz
         calls, body, joints, follow = self._calls, self._body, self._joint_ids, self.actuators.follow
         ramp = self.config.rate_limit_targets
         targets, states = self._targets, self._joint_states  # the states the last observation read
