@@ -11,7 +11,8 @@ Per design, over one random-action episode, watched at every physics step:
 - excess: the most energy (kinetic + potential of every link) the body gains in one control step
   beyond the work the motors did on it (sum of torque x joint displacement): energy from
   nowhere. Target < 1 J.
-- peak: the highest the root's frame rises (m); Hopper: < 2 m (it stands at 1.13 m).
+- peak: the highest the root's frame rises (m); the Hopper's may rise at most 0.87 m above where
+  the design stands (the stock one stands at 1.13 m: a peak below 2 m).
 - speed: the fastest any joint turned, over its own top speed.
 - gait: the distance of the open-loop gait (coadapt_lab.gaits) in one episode at the physics rate
   the adapter runs the design at (`hz`), against twice that rate. Target: within 10 %, or within
@@ -35,13 +36,14 @@ from coadapt_lab.config import Config, SimConfig, make_config
 from coadapt_lab.designs import Design
 from coadapt_lab.gaits import Gait
 from coadapt_lab.resources import known_robots
+from coadapt_lab.robot import RobotModel
 from coadapt_lab.tasks import Task
 
 TARGET_CHATTER = 0.02
 TARGET_EXCESS = 1.0  # J per control step
 TARGET_GAIT_CHANGE = 0.10  # of the distance at the finer step
 GAIT_STANDSTILL = 0.1  # m: below this at both rates the gait goes nowhere and the ratio means nothing
-PEAK_LIMITS = {"hopper": 2.0}  # m
+RISE_LIMITS = {"hopper": 0.87}  # m above the design's standing height
 
 
 @dataclass
@@ -51,6 +53,7 @@ class DesignAudit:
     chatter: float  # share of physics steps
     excess: float  # J, the most in one control step
     peak: float  # m
+    standing: float  # m, the root's height standing
     speed: float  # fastest joint over its top speed
     gait: float  # m at the adapter's physics rate
     gait_fine: float  # m at twice that rate
@@ -68,7 +71,7 @@ class DesignAudit:
             found.append("chatter")
         if self.excess >= TARGET_EXCESS:
             found.append("excess")
-        if self.peak >= PEAK_LIMITS.get(robot, np.inf):
+        if self.peak - self.standing >= RISE_LIMITS.get(robot, np.inf):
             found.append("peak")
         if self.gait_change > TARGET_GAIT_CHANGE:
             found.append("gait")
@@ -102,6 +105,7 @@ def audit(robot: str, label: str, design: Design, config: Config, seed: int) -> 
         probe.chatter_share,
         probe.largest_excess,
         float(poses[:, 2].max()),
+        RobotModel(design, robot).standing_height(),
         probe.fastest,
         gait,
         fine,
@@ -158,7 +162,7 @@ def main() -> int:
         )
     print(
         f"targets: chatter < {TARGET_CHATTER:.0%}, excess < {TARGET_EXCESS:g} J per control step, "
-        f"gait within {TARGET_GAIT_CHANGE:.0%} at 2x, hopper peak < 2 m; "
+        f"gait within {TARGET_GAIT_CHANGE:.0%} at 2x, hopper rise < 0.87 m; "
         f"designs failing: {failed}; verdict: {'pass' if not failed else 'FAIL'}"
     )
     return VERDICT_FAILED if failed else 0

@@ -15,6 +15,11 @@ median of each round's ratio).
 
 Targets: Daisy at least 40x real time (800 control steps/s at 20 Hz, issue 3); every adapter at
 least 0.85 of bare PyBullet (issue 14).
+
+Then the cost of the physics step each design class gets (a design whose light joints need a
+finer step than the configured one gets a divided one, coadapt_lab.actuators.stable_substeps):
+the original design, every parameter at its lower bound and at its upper bound, each with its
+physics rate and control steps per second under the same random policy.
 """
 
 from __future__ import annotations
@@ -119,6 +124,25 @@ def main() -> None:
             f"{ceiling:>13.2f} {ours / sim.control_hz:>9.1f}x"
         )
     print("targets: ratio >= 0.85 for every robot; daisy >= 800 steps/s (40x real time)")
+    print(f"\n{'robot':<14} {'design':<9} {'physics':>8} {'steps/s':>8} {'cost':>6}   (against the original)")
+    for robot in args.robots.split(","):
+        sim = make_config(robot, 0, "paper").sim
+        adapter = PyBulletSimAdapter(sim, robot)
+        space = adapter.design_space
+        classes = {
+            "original": space.original(),
+            "all low": space.validate(space.low),
+            "all high": space.validate(space.high),
+        }
+        rates = {}
+        for name, design in classes.items():
+            adapter.mount(design)
+            rates[name] = float(np.median([adapter_rate(adapter, args.steps)[0] for _ in range(args.rounds)]))
+            print(
+                f"{robot:<14} {name:<9} {adapter.physics_hz:>6.0f}Hz {rates[name]:>8.0f} "
+                f"{rates['original'] / rates[name]:>5.1f}x"
+            )
+        adapter.close()
 
 
 if __name__ == "__main__":

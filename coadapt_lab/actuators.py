@@ -28,6 +28,10 @@ from coadapt_lab.robot import RobotModel
 
 LINE_STEP_LIMIT = 1.9  # (peak / top speed) * h / I: below the explicit damping's limit of 2
 CONTROLLER_STEP_LIMIT = 0.5  # (kp * h^2 + damping * h) / I
+# rad/s: the most a joint's full torque may change its free speed in one physics step. The paper's
+# own Half-Cheetah under its torque control reaches 27 (the front foot, 0.0165 / 4 s steps): no
+# design is stepped more coarsely than that
+TORQUE_STEP_LIMIT = 30.0
 MAX_SUBSTEPS = 96  # 1,920 Hz at 20 Hz control: enough for every design of Daisy's space
 
 
@@ -60,14 +64,18 @@ class PositionActuators:
         is below 2; the torque-speed line is a damping of peak/top, allowed up to
         LINE_STEP_LIMIT. The controller's spring and damping together, (kp*h^2 + damping*h)/I, are
         held to CONTROLLER_STEP_LIMIT, which keeps their response well below the step's rate (the
-        limits are measured by bench/physics_audit.py: chatter below 2 % on every design)."""
+        limits are measured by bench/physics_audit.py: chatter below 2 % on every design).
+        Whatever the control, a joint's full torque may change its speed by at most
+        TORQUE_STEP_LIMIT in one step (a light segment under a torque motor: the Hopper with short
+        segments gained 880 kJ in one control step at 242 Hz)."""
         line = self.peak_torque / self.max_speed
         n = max(1, at_least)
         while True:
             h = 1.0 / (control_hz * n)
             line_ok = np.all(line * h / inertias <= LINE_STEP_LIMIT)
             controller_ok = np.all((self.kp * h * h + self.damping * h) / inertias <= CONTROLLER_STEP_LIMIT)
-            if (line_ok and controller_ok) or n >= MAX_SUBSTEPS:
+            torque_ok = np.all(self.effort_limit * h / inertias <= TORQUE_STEP_LIMIT)
+            if (line_ok and controller_ok and torque_ok) or n >= MAX_SUBSTEPS:
                 return n
             n += 1
 

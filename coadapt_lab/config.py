@@ -98,6 +98,9 @@ class SimConfig:
     control_hz: float = 20.0  # Hz
     physics_hz: float = 240.0  # Hz
     solver_iterations: int = 8  # PyBullet constraint-solver iterations per physics step
+    # lateral friction of the floor and of every link; PyBullet's contact takes their product
+    floor_friction: float = 1.0  # rubber feet on a floor: 1.0 x 1.0
+    link_friction: float = 1.0
     episode_steps: int = 200  # control steps
     # Fixed-length episodes by default, as in the paper: a termination without a cost spares the
     # turn penalty of the remaining steps, and SAC learns to dive onto the chassis (docs/task.md)
@@ -446,6 +449,8 @@ RANGES = (
     ("sac", "tau", 0.0, 1.0),
     ("sim", "physics_hz", 1.0, 100_000.0),
     ("sim", "solver_iterations", 1, 1000),
+    ("sim", "floor_friction", 0.0, 10.0),
+    ("sim", "link_friction", 0.0, 10.0),
     ("sim", "start_joint_noise", 0.0, math.pi),
     ("sim", "start_drop_height", 0.0, 1.0),
     ("sim", "start_yaw_noise", 0.0, math.pi),

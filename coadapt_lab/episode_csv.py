@@ -80,6 +80,11 @@ def episode_from_csv(
     path: Path, model: RobotModel, control_hz: float, task: Task, terminated: bool = False
 ) -> Episode:
     """The CSV's trial on the `control_hz` step grid of the robot `model` (its design as built)."""
+    if model.description.control != "position":
+        raise InvalidEpisode(
+            f"{path}: {model.robot} is torque-controlled (a simulated task): a CSV trial gives "
+            "joint position targets, which its actions are not"
+        )
     columns = read_csv_columns(path)
     names = model.joint_names
     needed = ["time", *POSE_COLUMNS, *(f"{j}/position" for j in names), *(f"{j}/target" for j in names)]

@@ -96,6 +96,11 @@ def export_design_policy(
     from coadapt_lab.learn.checkpoints import load_latest
 
     store, space, config = project.store, project.design_space, project.config
+    if project.description.control != "position":
+        raise LabError(
+            f"export-policy: {config.project.robot} is torque-controlled (a simulated task): an "
+            "exported policy commands a robot's joint position targets"
+        )
     row = store.design_or_current(design_id)
     found = load_latest(store, project.networks_dir, None if population else row.id)
     if found is None and not population:

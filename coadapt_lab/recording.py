@@ -192,12 +192,21 @@ def _log_episode(
     )
     poses = _log_body(rec, names, episode, states)
     _log_rewards(rec, "rewards", episode, actions)
-    targets = model.action_to_positions(episode.actions.astype(np.float64))
+    commands = model.action_to_commands(episode.actions.astype(np.float64))
+    # a position-controlled joint's target beside its measured position; a torque-controlled
+    # one's commanded torque
+    command, unit = ("torque", "N*m") if model.command_unit == "N*m" else ("target", "rad")
     for j, name in enumerate(model.joint_names):
         path, colour = names.joint_entity(name), names.colour(model.joints[j].child)
-        rec.log(f"{path}/target", rr.SeriesLines(names="target (rad)", colors=TARGET_COLOUR), static=True)
+        rec.log(
+            f"{path}/{command}",
+            rr.SeriesLines(names=f"{command} ({unit})", colors=TARGET_COLOUR),
+            static=True,
+        )
         rec.log(f"{path}/measured", rr.SeriesLines(names="measured (rad)", colors=colour), static=True)
-        rec.send_columns(f"{path}/target", indexes=actions, columns=rr.Scalars.columns(scalars=targets[:, j]))
+        rec.send_columns(
+            f"{path}/{command}", indexes=actions, columns=rr.Scalars.columns(scalars=commands[:, j])
+        )
         measured = episode.observations[:, j].astype(np.float64)
         rec.send_columns(f"{path}/measured", indexes=states, columns=rr.Scalars.columns(scalars=measured))
     _log_facts_and_events(rec, episode, poses, task, rate, model)

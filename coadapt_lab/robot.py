@@ -347,6 +347,30 @@ class RobotModel:
             targets.append(stand + a * (up if a >= 0 else down))
         return targets
 
+    def joint_torques(self, action: Iterable[float]) -> list[float]:
+        """A torque-controlled robot's action in [-1, 1] per joint as joint torques (N*m): each
+        joint's effort limit times the clipped action, as the paper's code drives its planar robots."""
+        return [
+            limit * (1.0 if a > 1.0 else -1.0 if a < -1.0 else a)
+            for limit, a in zip(self._effort_limit_floats, action)
+        ]
+
+    @functools.cached_property
+    def _effort_limit_floats(self) -> list[float]:
+        return self.effort_limits.tolist()
+
+    @property
+    def command_unit(self) -> str:
+        """What an action commands on this robot, as the name of its unit: rad (targets) or N*m."""
+        return "N*m" if self.description.control == "torque" else "rad"
+
+    def action_to_commands(self, actions: np.ndarray) -> np.ndarray:
+        """What one action (n,) or each row of a (T, n) array commands: joint targets (rad) on a
+        position-controlled robot, joint torques (N*m) on a torque-controlled one."""
+        if self.description.control == "torque":
+            return np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0) * self.effort_limits
+        return self.action_to_positions(actions)
+
     def action_to_positions(self, actions: np.ndarray) -> np.ndarray:
         """`joint_targets` of one action (n,) or of each row of a (T, n) array."""
         a = np.asarray(actions, dtype=np.float64)
@@ -368,22 +392,11 @@ class RobotModel:
         poses = np.atleast_2d(np.asarray(base_poses, dtype=np.float64))
         x, y, z, w = (poses[:, 3:7] / np.linalg.norm(poses[:, 3:7], axis=1, keepdims=True)).T
         # the world z of each root-frame axis: the third row of the rotation matrix, (T, 3)
-        up_row = np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1)
+        up_rows = np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1)
         lowest = np.full(len(poses), np.inf)
         for shape in self.link(self.description.root).shapes:
-            if not shape.collides:
-                continue
-            centre = poses[:, 2] + up_row @ np.asarray(shape.origin)
-            axes_z = up_row @ rpy_matrix(shape.rpy)  # the world z of the shape's own axes
-            if shape.kind == "box":
-                reach = np.abs(axes_z) @ (0.5 * np.asarray(shape.size))
-            elif shape.kind == "cylinder":  # along its x
-                radius, length = shape.size
-                along = np.clip(np.abs(axes_z[:, 0]), 0.0, 1.0)
-                reach = 0.5 * length * along + radius * np.sqrt(1.0 - along * along)
-            else:
-                reach = np.full(len(poses), shape.size[0])
-            lowest = np.minimum(lowest, centre - reach)
+            if shape.collides:
+                lowest = np.minimum(lowest, _lowest_points(up_rows, poses[:, 2], shape))
         return lowest
 
     def forward_kinematics(
@@ -473,12 +486,18 @@ class RobotModel:
 
 def _lowest_point(frame: np.ndarray, shape: Shape) -> float:
     """World z of the lowest point of a shape on a link at `frame` (4x4)."""
-    rotation = frame[:3, :3] @ rpy_matrix(shape.rpy)
-    centre_z = float((frame @ np.array([*shape.origin, 1.0]))[2])
+    return float(_lowest_points(frame[2:3, :3], frame[2:3, 3], shape)[0])
+
+
+def _lowest_points(up_rows: np.ndarray, link_z: np.ndarray, shape: Shape) -> np.ndarray:
+    """(T,) world z of the lowest point of a shape on a link, from the third row of the link's
+    rotation matrix (T, 3) and the world z of its frame (T,), at T poses."""
+    centre_z = link_z + up_rows @ np.asarray(shape.origin)
+    axes_z = up_rows @ rpy_matrix(shape.rpy)  # the world z of the shape's own axes
     if shape.kind == "sphere":
         return centre_z - shape.size[0]
     if shape.kind == "box":
-        return centre_z - 0.5 * float(np.abs(rotation[2]) @ np.asarray(shape.size))
+        return centre_z - np.abs(axes_z) @ (0.5 * np.asarray(shape.size))
     radius, length = shape.size  # a cylinder along its x
-    axis_z = rotation[2, 0]
-    return centre_z - 0.5 * length * abs(axis_z) - radius * math.sqrt(max(0.0, 1 - axis_z**2))
+    along = np.clip(np.abs(axes_z[:, 0]), 0.0, 1.0)
+    return centre_z - 0.5 * length * along - radius * np.sqrt(1.0 - along * along)

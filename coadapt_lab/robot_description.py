@@ -20,6 +20,7 @@ from coadapt_lab.errors import ConfigError
 from coadapt_lab.resources import known_robots, read_toml, robot_description_path
 
 SHAPES = ("box", "cylinder", "sphere", "tube", "capsule")
+CONTROLS = ("position", "torque")  # what an action commands: joint targets, or joint torques
 SIZE_LENGTHS = {"box": 3, "cylinder": 2, "sphere": 1, "capsule": 1}
 # base value -> unit: body-frame velocity, Euler angles and z; the world-frame speeds and pitch
 # rate of a planar body (docs/conventions.md)
@@ -37,12 +38,13 @@ class Actuator:
     model: str
     mass: float  # kg
     peak_torque: float  # N*m, stall torque: the start of the torque-speed line
-    effort_limit: float  # N*m, the most torque its position controller commands
+    effort_limit: float  # N*m, the most torque its position controller commands (torque: at |action| 1)
     position_kp: float  # N*m/rad, position-controller gain
     damping: float  # N*m*s/rad, torque opposing joint speed
     max_speed: float  # rad/s, no-load speed: the torque-speed line reaches zero here
     radius: float  # m
     length: float  # m
+    control: str = "position"  # position: actions are targets; torque: effort_limit * clip(action)
 
 
 @dataclass(frozen=True)
@@ -161,6 +163,11 @@ class RobotDescription:
     def fabricated(self) -> bool:
         """Whether the workshop makes any of its links (a simulated-only robot has none)."""
         return any(link.fabricated for link in self.links)
+
+    @property
+    def control(self) -> str:
+        """What an action commands on this robot: "position" (joint targets) or "torque"."""
+        return self.joints[0].actuator.control if self.joints else "position"
 
     @property
     def stands_on_feet(self) -> bool:
@@ -363,6 +370,12 @@ class _Parser:
         )
         self._check_tree(description)
         self._check_parameters(description)
+        controls = {joint.actuator.control for joint in description.joints}
+        if len(controls) > 1:
+            raise ConfigError(
+                f"{self.path}: the joints' actuators mix controls ({', '.join(sorted(controls))}): "
+                "expected one control for the whole robot (an action means one thing)"
+            )
         return description
 
     def _gait(self, members: list[str]) -> GaitSpec | None:
@@ -417,15 +430,22 @@ class _Parser:
         found = {}
         for name, table in self.top.get("actuators", {}).items():
             a = self.top.child(table, f"actuators.{name}")
+            control = a.text_value("control", "position")
+            if control not in CONTROLS:
+                raise a.fail("control", " or ".join(CONTROLS))
+            # a simulated motor may be massless and drawn nowhere; a torque motor has no controller
+            optional = ("mass", "radius", "length") + (
+                ("peak_torque", "position_kp", "damping") if control == "torque" else ()
+            )
             found[name] = Actuator(
                 model=name,
+                control=control,
                 **{
-                    # a simulated motor may be massless and drawn nowhere
                     key: a.number(
                         key,
-                        0.0 if key in ("mass", "radius", "length") else ...,
+                        0.0 if key in optional else ...,
                         low=0.0,
-                        positive=key not in ("damping", "mass", "radius", "length"),
+                        positive=key not in ("damping", *optional),
                     )
                     for key in (
                         "mass",

@@ -9,7 +9,7 @@ from coadapt_lab.adapters.checker import check_adapter
 from coadapt_lab.adapters.physics_probe import watch_random_actions
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.adapters.registry import available_adapters, load_adapter
-from coadapt_lab.config import SimConfig
+from coadapt_lab.config import SimConfig, make_config
 from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import AdapterError, InvalidDesign
 from coadapt_lab.gaits import Gait
@@ -172,17 +172,19 @@ def test_the_gymnasium_environment_passes_check_env():
 @pytest.mark.parametrize("robot", ["daisy", "half-cheetah", "walker", "hopper"])
 def test_every_link_and_the_floor_have_the_intended_friction(robot):
     """Read back from PyBullet, not from our settings: 3.2.7 silently dropped a friction set in
-    the same changeDynamics call as a joint's velocity cap, leaving its default 0.5."""
-    from coadapt_lab.adapters.pybullet_sim import FOOT_FRICTION
-
-    adapter = PyBulletSimAdapter(robot=robot)
+    the same changeDynamics call as a joint's velocity cap, leaving its default 0.5. Daisy's rubber
+    feet: 1.0 on 1.0; the planar robots: the paper's floor 0.8 and its links' 0.4 or 0.8."""
+    sim = make_config(robot, 0, "paper").sim
+    intended = {"daisy": (1.0, 1.0), "half-cheetah": (0.8, 0.4), "walker": (0.8, 0.8), "hopper": (0.8, 0.8)}
+    assert (sim.floor_friction, sim.link_friction) == intended[robot]
+    adapter = PyBulletSimAdapter(sim, robot)
     try:
         adapter.mount(DesignSpace.for_robot(robot).original())
         client, body = adapter._client, adapter._body
         frictions = {
             link: client.getDynamicsInfo(body, link)[1] for link in range(-1, client.getNumJoints(body))
         }
-        assert frictions == dict.fromkeys(frictions, FOOT_FRICTION)
-        assert client.getDynamicsInfo(adapter._plane, -1)[1] == FOOT_FRICTION
+        assert frictions == pytest.approx(dict.fromkeys(frictions, sim.link_friction))
+        assert client.getDynamicsInfo(adapter._plane, -1)[1] == pytest.approx(sim.floor_friction)
     finally:
         adapter.close()

@@ -25,9 +25,10 @@ from coadapt_lab.tasks import RunForward
 from coadapt_lab.urdf import urdf_path
 from tests.conftest import run_cli
 
-# robot -> (states, actions, design dimensions) and the design's nominal lengths: the paper's appendix
+# robot -> (states, actions, design dimensions) and the design's nominal lengths: the paper's
+# appendix; the Half-Cheetah's front leg as the paper's code's half_cheetah.xml has it
 PAPER = {
-    "half-cheetah": ((17, 6, 6), (0.29, 0.3, 0.188, 0.29, 0.3, 0.188), (0.8, 2.0)),
+    "half-cheetah": ((17, 6, 6), (0.29, 0.3, 0.188, 0.266, 0.212, 0.14), (0.8, 2.0)),
     "walker": ((17, 6, 6), (0.45, 0.5, 0.2, 0.45, 0.5, 0.2), (0.5, 1.5)),
     "hopper": ((13, 4, 5), (0.7, 0.15, 0.33, 0.32, 0.25), (0.5, 2.0)),
 }
@@ -68,7 +69,9 @@ def test_the_description_has_the_papers_dimensions_and_design(robot):
     model = RobotModel(space.from_mapping({space.names[1]: 1.5}, base=space.original()), robot)
     element = space.targets[1][0].element
     assert model.lengths[element] == pytest.approx(1.5 * lengths[1])
-    assert adapter.spec.episode_steps == 1000 and adapter.spec.control_hz == 60.0
+    # one action per 0.0165 s, held for 4 physics steps (the paper's code, PyBullet's envs)
+    assert adapter.spec.episode_steps == 1000 and adapter.spec.control_hz == pytest.approx(1 / 0.0165)
+    assert adapter.n_substeps == 4
 
 
 @pytest.mark.parametrize("robot", ("half-cheetah", "walker"))
@@ -89,8 +92,10 @@ def test_the_torso_weighs_what_pybullets_own_mjcf_model_gives_it(robot):
     finally:
         pybullet.disconnect(client)
     assert model.link("torso").inertial.mass == pytest.approx(masses["torso"], rel=1e-4)
-    if robot == "half-cheetah":  # the feet's explicit 10 kg
-        assert model.link("bfoot").inertial.mass == pytest.approx(masses["bfoot"], rel=1e-9)
+    if robot == "half-cheetah":  # the paper's own half_cheetah.xml, loaded by PyBullet (issue 33)
+        assert model.total_mass == pytest.approx(21.2, abs=0.05)
+        assert model.link("bfoot").inertial.mass == pytest.approx(1.66, abs=0.005)
+        assert model.link("ffoot").inertial.mass == pytest.approx(1.34, abs=0.005)
 
 
 @pytest.mark.parametrize("robot", ROBOTS)
@@ -123,18 +128,19 @@ def test_the_zero_action_comes_to_rest_on_the_ground(robot):
 
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_the_scripted_gait_moves_forward(robot):
-    """The description's gait (one sinusoid per joint): the Half-Cheetah gallops and the Walker
-    shuffles for 5 s without falling; the Hopper lunges forward before it falls."""
+    """The description's gait (one torque sinusoid per joint): the Half-Cheetah gallops for 5 s
+    without falling; the Walker and the Hopper, which no open loop keeps up under torque control,
+    lunge forward before they fall."""
     adapter = _adapter(robot)
     gait = Gait.of(robot)
     poses = _roll(adapter, lambda t: gait.action(t, adapter.spec.control_hz), 300)
     adapter.close()
     task = adapter.task
     fallen = np.nonzero(poses[:, 2] < task.fall_height)[0]
-    if robot == "hopper":
-        assert poses[fallen[0], 0] > 0.8
+    if robot != "half-cheetah":
+        assert len(fallen) and poses[fallen[0], 0] > {"walker": 0.1, "hopper": 0.3}[robot]
     else:
-        assert not task.summary(poses).fell and poses[-1, 0] > {"half-cheetah": 1.8, "walker": 1.3}[robot]
+        assert not task.summary(poses).fell and poses[-1, 0] > 1.8
         rewards = task.rewards(poses, adapter.spec.control_hz)
         assert rewards.sum() > 0
 
@@ -194,3 +200,34 @@ def test_the_whole_loop_runs_on_the_quick_preset(robot, tmp_path):
     assert run_cli("report", "-p", str(lab), "--out", str(tmp_path / "report")).returncode == 0
     parts = run_cli("export-parts", "-p", str(lab), "1")
     assert parts.returncode == 1 and "no fabricated links" in parts.stderr and "Traceback" not in parts.stderr
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_actions_are_torques_as_the_papers_code_applies_them(robot):
+    """torque = effort_limit * clip(a, -1, 1) on every joint, held over the control step (the
+    Half-Cheetah's 0.9 x gear: 108 N*m on the back thigh at a = 1)."""
+    adapter = _adapter(robot)
+    adapter.reset(0)
+    action = np.linspace(-1.5, 1.5, adapter.spec.n_act)
+    _, info = adapter.step(action)
+    adapter.close()
+    assert all(name.endswith("/torque") for name in adapter.spec.action_names)
+    assert np.allclose(info["joint_torques"], adapter.model.effort_limits * np.clip(action, -1, 1))
+    if robot == "half-cheetah":
+        assert adapter.model.effort_limits.tolist() == [108.0, 81.0, 54.0, 81.0, 54.0, 27.0]
+
+
+@pytest.mark.parametrize("corner", ["original", "low"])
+def test_the_hopper_stays_on_the_ground_under_random_actions(corner):
+    """It stands at 1.13 m; PyBullet's velocity cap once launched it to 3-14 m, and on short
+    segments a 242 Hz step gained hundreds of kJ. Its peak stays within 0.87 m of its stance."""
+    from coadapt_lab.adapters.physics_probe import watch_random_actions
+
+    adapter = PyBulletSimAdapter(make_config("hopper", 0, "paper").sim, "hopper")
+    space = adapter.design_space
+    adapter.mount(space.original() if corner == "original" else space.validate(space.low))
+    _, poses = watch_random_actions(adapter, 0)
+    standing = adapter.model.standing_height()
+    adapter.close()
+    assert np.all(np.isfinite(poses))
+    assert poses[:, 2].max() < standing + 0.87

@@ -144,6 +144,11 @@ def cited_line(tmp_path, message):
         ("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 2.0]", ["joints.axis", "unit vector"]),
         ('root = "body"', 'root = "torso"', ["robot.root", "a link name"]),
         ("low = 0.1", "low = 0.4", ["design.low", "less than high"]),
+        (
+            "mass = 0.2\npeak_torque",
+            'control = "velocity"\nmass = 0.2\npeak_torque',
+            ["actuators.servo.control", "torque"],
+        ),
     ],
 )
 def test_a_bad_description_is_one_line_naming_the_file_line_and_key(tmp_path, old, new, needles):
@@ -228,3 +233,22 @@ def test_a_gait_names_limbs_of_the_robot(tmp_path):
     with pytest.raises(ConfigError) as caught:
         parsed(tmp_path, good.replace('[["left"], ["right"]]', '[["left", "middle"]]'))
     assert "gait.groups" in str(caught.value) and "'middle' is not one of left, right" in str(caught.value)
+
+
+def test_a_torque_actuator_needs_no_controller_and_a_robot_takes_one_control(tmp_path):
+    """control = "torque": an effort at |action| 1 and a top speed, no gains; a robot whose
+    joints mixed position and torque actuators would give an action two meanings."""
+    torque = '[actuators.motor]\ncontrol = "torque"\neffort_limit = 3.0\nmax_speed = 8.0\n\n[materials.pla]'
+    text = SMALL.replace("[materials.pla]", torque, 1).replace(
+        'actuator = "servo"\nlower', 'actuator = "motor"\nlower'
+    )
+    description, _ = parsed(tmp_path, text)
+    assert description.control == "torque"
+    assert {j.actuator.effort_limit for j in description.joints} == {3.0}
+    position_joint = (
+        '\n[[joints]]\nname = "extra"\nparent = "body"\nchild = "tail"\naxis = [0.0, 1.0, 0.0]\n'
+        + JOINT_BODY
+        + '\n[[links]]\nname = "tail"\n[[links.parts]]\nshape = "sphere"\nsize = [0.01]\nmass = 0.01\n'
+    )
+    with pytest.raises(ConfigError, match="mix controls"):
+        parsed(tmp_path, text + position_joint)

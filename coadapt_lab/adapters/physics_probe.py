@@ -7,8 +7,6 @@ PyBullet calls, so the simulation it watches runs exactly as it would unwatched.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from coadapt_lab.adapters.pybullet_sim import GRAVITY, PyBulletSimAdapter
@@ -18,8 +16,7 @@ CHATTER_SPEED_CHANGE = 1.0  # rad/s each way
 
 class PhysicsProbe:
     """Watches every physics step of an adapter through its bound PyBullet calls (the torques it
-    applies, the joint states it reads after each step): chatter, energy beyond the motors'
-    work, joint speeds."""
+    applies, each physics step it takes): chatter, energy beyond the motors' work, joint speeds."""
 
     def __init__(self, adapter: PyBulletSimAdapter):
         self.adapter = adapter
@@ -30,7 +27,7 @@ class PhysicsProbe:
         self.inertias = np.array([d[2] for d in dynamics])  # principal, in each link's inertial frame
         self.top_speeds = adapter.actuators.max_speed
         self._calls = adapter._calls
-        adapter._calls = self._calls._replace(apply_torques=self._apply, joint_states=self._read)
+        adapter._calls = self._calls._replace(apply_torques=self._apply, step=self._step)
         self.physics_steps = self.chatter_steps = 0
         self.fastest = 0.0
         self.control_step_excess: list[float] = []
@@ -84,8 +81,12 @@ class PhysicsProbe:
         self._torques = forces
         self._calls.apply_torques(body, joints, mode, forces=forces)
 
-    def _read(self, body: int, joints: list[int]) -> Any:
-        states = self._calls.joint_states(body, joints)
+    def _step(self) -> None:
+        """One physics step, then the joints' states read afresh (the adapter itself may read
+        them only once per control step)."""
+        self._calls.step()
+        adapter = self.adapter
+        states = self._calls.joint_states(adapter._body, adapter._joint_ids)
         positions = np.array([s[0] for s in states])
         speeds = np.array([s[1] for s in states])
         change = speeds - self._speeds
@@ -99,7 +100,6 @@ class PhysicsProbe:
         energy = self.energy()
         self._excess += energy - self._energy - work
         self._positions, self._speeds, self._last_change, self._energy = positions, speeds, change, energy
-        return states
 
 
 def watch_random_actions(adapter: PyBulletSimAdapter, seed: int) -> tuple[PhysicsProbe, np.ndarray]:

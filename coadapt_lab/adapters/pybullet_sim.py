@@ -53,7 +53,7 @@ with silenced(1), silenced(2):  # the import prints a build-time banner
     from pybullet_utils import bullet_client
 
 GRAVITY = 9.81  # m/s^2
-FOOT_FRICTION = 1.0  # rubber on floor
+VELOCITY_CAP = 1000.0  # rad/s (m/s on a planar root's sliders): numerical overflow only
 
 
 class PyBulletSimAdapter:
@@ -71,7 +71,11 @@ class PyBulletSimAdapter:
         original = RobotModel(self.design_space.original(), robot)
         self.spec = AdapterSpec(
             observation_names=original.observation_names,
-            action_names=tuple(f"{j}/target" for j in original.joint_names),
+            # what an action commands: a joint target, or a joint torque
+            action_names=tuple(
+                f"{j}/{'torque' if original.command_unit == 'N*m' else 'target'}"
+                for j in original.joint_names
+            ),
             control_hz=self.config.control_hz,
             episode_steps=self.config.episode_steps,
             can_mount=True,
@@ -89,6 +93,7 @@ class PyBulletSimAdapter:
         design = self.design_space.validate(design.values).with_build(design.build)
         self.model = RobotModel(design, self.robot)
         self.actuators = PositionActuators.of(self.model)
+        self._torque_control = self.model.description.control == "torque"
         if self._client is None:
             with silenced():  # PyBullet's C code prints to stdout, which is for data
                 self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
@@ -99,7 +104,7 @@ class PyBulletSimAdapter:
         p.setPhysicsEngineParameter(numSolverIterations=self.config.solver_iterations, enableConeFriction=0)
         plane_shape = p.createCollisionShape(pybullet.GEOM_PLANE)
         self._plane = p.createMultiBody(0, plane_shape)
-        p.changeDynamics(self._plane, -1, lateralFriction=FOOT_FRICTION)
+        p.changeDynamics(self._plane, -1, lateralFriction=self.config.floor_friction)
         self._body = p.loadURDF(
             str(urdf_path(self.model)),
             basePosition=[0, 0, 0 if self.model.planar else 1],
@@ -114,14 +119,15 @@ class PyBulletSimAdapter:
         # friction on every link, each in a call of its own: PyBullet 3.2.7 drops a lateralFriction
         # given in the same call as maxJointVelocity (the links kept its default 0.5)
         for link in range(-1, p.getNumJoints(self._body)):
-            p.changeDynamics(self._body, link, lateralFriction=FOOT_FRICTION)
+            p.changeDynamics(self._body, link, lateralFriction=self.config.link_friction)
         for j, joint in zip(self._joint_ids, self.model.joints):
             p.changeDynamics(
                 self._body,
                 j,
-                # PyBullet keeps one velocity cap per body: a safety net above every joint's
-                # top speed (the actuator model brakes each joint at its own)
-                maxJointVelocity=2 * float(self.model.max_speeds.max()),
+                # PyBullet's velocity cap (one per body) out of the way: a joint it clamps gains
+                # energy from nowhere (the Hopper flew to 3-14 m on it); each position-controlled
+                # joint meets its own top speed in the torque-speed line
+                maxJointVelocity=VELOCITY_CAP,
                 jointLowerLimit=joint.lower,
                 jointUpperLimit=joint.upper,
             )
@@ -208,9 +214,19 @@ class PyBulletSimAdapter:
         if not all(map(math.isfinite, values)):
             raise AdapterError(f"{self.robot} simulation: action contains NaN or inf")
         n_clipped = sum(1 for a in values if abs(a) > 1.0)
+        calls, body, joints = self._calls, self._body, self._joint_ids
+        if self._torque_control:  # held for every physics step of the control step, as the paper's code
+            self._torques = self.model.joint_torques(values)
+            for _ in range(self.n_substeps):
+                calls.apply_torques(body, joints, pybullet.TORQUE_CONTROL, forces=self._torques)
+                calls.step()
+            self._joint_states = calls.joint_states(body, joints)
+            observation, info = self._observe()
+            info["n_clipped"] = n_clipped
+            return observation, info
         commanded = self.model.joint_targets(values)
         dt = 1.0 / self.physics_hz
-        calls, body, joints, follow = self._calls, self._body, self._joint_ids, self.actuators.follow
+        follow = self.actuators.follow
         ramp = self.config.rate_limit_targets
         targets, states = self._targets, self._joint_states  # the states the last observation read
         for _ in range(self.n_substeps):
