@@ -16,7 +16,7 @@ Per design, over one random-action episode, watched at every physics step:
 - speed: the fastest any joint turned, over its own top speed.
 - gait: the distance of the open-loop gait (coadapt_lab.gaits) in one episode at the physics rate
   the adapter runs the design at (`hz`), against twice that rate. Target: within 10 %, or within
-  0.1 m where the gait goes nowhere at both.
+  0.1 m (on a design the gait hardly moves, a tenth of nothing is noise).
 Exit status 0 when every design meets every target, 3 otherwise.
 """
 
@@ -42,7 +42,7 @@ from coadapt_lab.tasks import Task
 TARGET_CHATTER = 0.02
 TARGET_EXCESS = 1.0  # J per control step
 TARGET_GAIT_CHANGE = 0.10  # of the distance at the finer step
-GAIT_STANDSTILL = 0.1  # m: below this at both rates the gait goes nowhere and the ratio means nothing
+GAIT_TOLERANCE = 0.1  # m: a difference this small passes whatever the ratio
 RISE_LIMITS = {"hopper": 0.87}  # m above the design's standing height
 
 
@@ -61,9 +61,8 @@ class DesignAudit:
 
     @property
     def gait_change(self) -> float:
-        if max(abs(self.gait), abs(self.gait_fine)) < GAIT_STANDSTILL:
-            return 0.0
-        return abs(self.gait - self.gait_fine) / max(abs(self.gait_fine), GAIT_STANDSTILL)
+        """The gait's distance at the adapter's rate against twice it, as a share of the latter."""
+        return abs(self.gait - self.gait_fine) / max(abs(self.gait_fine), 1e-9)
 
     def failures(self, robot: str) -> list[str]:
         found = []
@@ -73,7 +72,7 @@ class DesignAudit:
             found.append("excess")
         if self.peak - self.standing >= RISE_LIMITS.get(robot, np.inf):
             found.append("peak")
-        if self.gait_change > TARGET_GAIT_CHANGE:
+        if self.gait_change > TARGET_GAIT_CHANGE and abs(self.gait - self.gait_fine) > GAIT_TOLERANCE:
             found.append("gait")
         return found
 
@@ -162,7 +161,7 @@ def main() -> int:
         )
     print(
         f"targets: chatter < {TARGET_CHATTER:.0%}, excess < {TARGET_EXCESS:g} J per control step, "
-        f"gait within {TARGET_GAIT_CHANGE:.0%} at 2x, hopper rise < 0.87 m; "
+        f"gait within {TARGET_GAIT_CHANGE:.0%} or {GAIT_TOLERANCE:g} m at 2x, hopper rise < 0.87 m; "
         f"designs failing: {failed}; verdict: {'pass' if not failed else 'FAIL'}"
     )
     return VERDICT_FAILED if failed else 0

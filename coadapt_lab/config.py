@@ -109,6 +109,10 @@ class SimConfig:
     start_joint_noise: float = 0.05  # rad, uniform +- on every joint at reset
     start_drop_height: float = 0.02  # m, above the standing height
     start_yaw_noise: float = 0.1  # rad, uniform +-
+    # control steps the body falls and settles at `settle_gravity` (m/s^2) before an episode, its
+    # joints held by their motors at the start angles (the paper's Half-Cheetah: 200 at 0.5)
+    settle_steps: int = 0
+    settle_gravity: float = 0.5
     rate_limit_targets: bool = True  # each joint's target moves at no more than its top speed
 
 
@@ -454,6 +458,8 @@ RANGES = (
     ("sim", "start_joint_noise", 0.0, math.pi),
     ("sim", "start_drop_height", 0.0, 1.0),
     ("sim", "start_yaw_noise", 0.0, math.pi),
+    ("sim", "settle_steps", 0, 100_000),
+    ("sim", "settle_gravity", 0.0, 100.0),
     ("ingest", "as_built_tolerance_m", 0.0, 1.0),
     ("ingest", "as_built_tolerance_rad", 0.0, math.pi),
     ("proposal", "pso_c1", 0.0, 10.0),

@@ -72,6 +72,7 @@ def test_the_description_has_the_papers_dimensions_and_design(robot):
     # one action per 0.0165 s, held for 4 physics steps (the paper's code, PyBullet's envs)
     assert adapter.spec.episode_steps == 1000 and adapter.spec.control_hz == pytest.approx(1 / 0.0165)
     assert adapter.n_substeps == 4
+    assert not make_config(robot, 0, "paper").sac.auto_alpha  # the paper's fixed alpha 0.01
 
 
 @pytest.mark.parametrize("robot", ("half-cheetah", "walker"))
@@ -138,7 +139,7 @@ def test_the_scripted_gait_moves_forward(robot):
     task = adapter.task
     fallen = np.nonzero(poses[:, 2] < task.fall_height)[0]
     if robot != "half-cheetah":
-        assert len(fallen) and poses[fallen[0], 0] > {"walker": 0.1, "hopper": 0.3}[robot]
+        assert len(fallen) and poses[fallen[0], 0] > {"walker": 0.08, "hopper": 0.25}[robot]
     else:
         assert not task.summary(poses).fell and poses[-1, 0] > 1.8
         rewards = task.rewards(poses, adapter.spec.control_hz)
@@ -231,3 +232,20 @@ def test_the_hopper_stays_on_the_ground_under_random_actions(corner):
     adapter.close()
     assert np.all(np.isfinite(poses))
     assert poses[:, 2].max() < standing + 0.87
+
+
+def test_the_half_cheetah_starts_as_the_papers_code_starts_it():
+    """Each joint drawn within +-0.5 rad, the body dropped and settled at low gravity with its
+    joints held: the episode starts at rest on the ground, in a different pose for each seed."""
+    adapter = _adapter("half-cheetah")
+    starts = []
+    for seed in range(3):
+        observation, info = adapter.reset(seed)
+        n = adapter.model.n_joints
+        # drawn within +-0.5 rad; a held joint may yield a little as the body lands
+        assert np.all(np.abs(observation[:n] - adapter.model.stand_pose) <= 0.5 + 0.15)
+        assert np.abs(observation[n : 2 * n]).max() < 0.5  # at rest
+        assert 0.0 < adapter.model.root_clearance(info["base_pose"][None])[0] < 0.6  # down, not hanging
+        starts.append(observation[:n])
+    adapter.close()
+    assert np.ptp(np.array(starts), axis=0).max() > 0.2

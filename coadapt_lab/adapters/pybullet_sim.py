@@ -193,12 +193,30 @@ class PyBulletSimAdapter:
             p.resetBaseVelocity(self._body, [0, 0, 0], [0, 0, 0])
         for j, q in zip(self._joint_ids, start):
             p.resetJointState(self._body, j, float(q), 0.0)
+        if cfg.settle_steps:
+            self._settle()
         self._targets = start.tolist()
         self._torques = [0.0] * model.n_joints
         self._ready = True
         self._joint_states = p.getJointStates(self._body, self._joint_ids)
         self._start_yaw = euler_from_quaternion(self._root_state()[1])[2]  # yaw is observed from here
         return self._observe()
+
+    def _settle(self) -> None:
+        """Let the body fall and come to rest at low gravity, each joint held at its start angle
+        by its motor (a velocity motor at zero speed, up to the joint's effort limit), then
+        release the joints and restore gravity: the paper's code starts its Half-Cheetah so."""
+        p, joints, n = self._client, self._joint_ids, len(self._joint_ids)
+        assert self.model is not None
+        p.setGravity(0, 0, -self.config.settle_gravity)
+        held = self.model.effort_limits.tolist()
+        p.setJointMotorControlArray(
+            self._body, joints, pybullet.VELOCITY_CONTROL, targetVelocities=[0.0] * n, forces=held
+        )
+        for _ in range(self.config.settle_steps * self.n_substeps):
+            p.stepSimulation()
+        p.setJointMotorControlArray(self._body, joints, pybullet.VELOCITY_CONTROL, forces=[0.0] * n)
+        p.setGravity(0, 0, -GRAVITY)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         if not self._ready or self.model is None:
