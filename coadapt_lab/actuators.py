@@ -1,6 +1,7 @@
-"""The position-controlled actuators of a robot, as the simulation runs them and a robot meets them.
+"""The actuators of a robot, as the simulation runs them and a robot meets them.
 
-Each joint follows HEBI's position controller (hardware/daisy/robot.toml, from Daisy's
+A torque-controlled joint (the paper's planar tasks) applies its action times its effort limit
+(RobotModel.joint_torques). A position-controlled one (Daisy) follows HEBI's position controller (hardware/daisy/robot.toml, from Daisy's
 gains18.xml): an explicit torque `kp * (target - q) - damping * dq`, clipped to the controller's
 output limit and, in the direction the joint moves, to the motor's torque-speed line (peak torque
 at rest, none at top speed, braking beyond it: a load cannot drive a geared motor much past its
@@ -36,7 +37,7 @@ MAX_SUBSTEPS = 96  # 1,920 Hz at 20 Hz control: enough for every design of Daisy
 
 
 @dataclass(frozen=True)
-class PositionActuators:
+class Actuators:
     """Per-joint gains and limits, arrays of shape (n_joints,)."""
 
     kp: np.ndarray  # N*m/rad
@@ -46,7 +47,7 @@ class PositionActuators:
     max_speed: np.ndarray  # rad/s
 
     @classmethod
-    def of(cls, model: RobotModel) -> PositionActuators:
+    def of(cls, model: RobotModel) -> Actuators:
         actuators = [j.actuator for j in model.joints]
         return cls(
             kp=np.array([a.position_kp for a in actuators]),

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from coadapt_lab.actuators import PositionActuators
+from coadapt_lab.actuators import Actuators
 from coadapt_lab.designs import Design
 from coadapt_lab.gaits import Gait
 from coadapt_lab.robot import RobotModel
@@ -55,7 +55,7 @@ def _triple(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
 
 
 def _support_loads(
-    model: RobotModel, actuators: PositionActuators, legs: tuple[int, ...]
+    model: RobotModel, actuators: Actuators, legs: tuple[int, ...]
 ) -> tuple[np.ndarray, float, str]:
     """(per-joint load as a share of its limit, chassis height, "" or why it tips) for the
     robot standing on `legs`, in the pose its controllers sag to."""
@@ -96,7 +96,7 @@ def _support_loads(
 def check_support(design: Design, robot: str, min_clearance: float) -> SupportCheck:
     """Standing on all legs and on the gait's first group, quasi-statically (module docstring)."""
     model = RobotModel(design, robot)
-    actuators = PositionActuators.of(model)
+    actuators = Actuators.of(model)
     half_height = 0.5 * model.chassis_size[2]
     worst, clearance, why = 0.0, np.inf, ""
     phases = [("standing on all legs", tuple(range(len(model.limbs))))]

@@ -4,7 +4,7 @@ torque-speed line, and targets that move no faster than the joint can."""
 import numpy as np
 import pytest
 
-from coadapt_lab.actuators import PositionActuators
+from coadapt_lab.actuators import Actuators
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.robot import RobotModel
 
@@ -24,7 +24,7 @@ def _torques(actuators, targets, joint_states) -> list[float]:
 
 @pytest.fixture(scope="module")
 def actuators(space):
-    return PositionActuators.of(RobotModel(space.original()))
+    return Actuators.of(RobotModel(space.original()))
 
 
 def test_the_gains_and_limits_are_hebi_s_for_base_shoulder_and_elbow(actuators):

@@ -2,13 +2,15 @@
 HEBI Daisy hexapod, the paper's planar Half-Cheetah, Walker and Hopper, a lab's own robot.
 
 The body comes from the robot model's URDF; a planar robot's root hangs from the world by two
-sliders and a hinge (urdf.py), a floating one is free. Position commands at the control rate (20 Hz
-on Daisy), physics at 240 Hz or finer: a design whose light joints cannot be integrated stably at
-the configured step gets a divided one (`PositionActuators.stable_substeps`). Actions in [-1, 1]
-map to joint targets through the robot model (0 = stand pose). Every physics step applies the
-torque of each joint's position controller (`coadapt_lab.actuators`: HEBI's gains, output limits
-and the motors' torque-speed line), with the target rate-limited to the joint's top speed; limits
-are never raised to make a design work.
+sliders and a hinge (urdf.py), a floating one is free. One command per control step (20 Hz on
+Daisy), physics at the configured rate or finer: a design whose light joints cannot be integrated
+stably at the configured step gets a divided one (`Actuators.stable_substeps`). On a
+position-controlled robot (Daisy) actions in [-1, 1] map to joint targets through the robot model
+(0 = stand pose), and every physics step applies the torque of each joint's position controller
+(`coadapt_lab.actuators`: HEBI's gains, output limits and the motors' torque-speed line), the
+target rate-limited to the joint's top speed. On a torque-controlled one (the planar tasks) an
+action is a torque, held over the control step, as the paper's code applies it. Limits are never
+raised to make a design work.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from coadapt_lab.actuators import PositionActuators
+from coadapt_lab.actuators import Actuators
 from coadapt_lab.adapters.base import AdapterSpec
 from coadapt_lab.config import SimConfig
 from coadapt_lab.designs import Design, DesignSpace
@@ -64,9 +66,8 @@ class PyBulletSimAdapter:
         self.robot = robot
         self.task = robot_description(robot).task
         self.design_space = DesignSpace.for_robot(robot)
-        self.n_substeps = max(
-            1, round(self.config.physics_hz / self.config.control_hz)
-        )  # mount() may divide it
+        # physics steps per control step: the configured ones, which mount() may divide further
+        self.n_substeps = max(1, round(self.config.physics_hz / self.config.control_hz))
         self.physics_hz = self.config.control_hz * self.n_substeps
         original = RobotModel(self.design_space.original(), robot)
         self.spec = AdapterSpec(
@@ -92,7 +93,7 @@ class PyBulletSimAdapter:
         """Build the design's body (validated again here: a bad design never reaches physics)."""
         design = self.design_space.validate(design.values).with_build(design.build)
         self.model = RobotModel(design, self.robot)
-        self.actuators = PositionActuators.of(self.model)
+        self.actuators = Actuators.of(self.model)
         self._torque_control = self.model.description.control == "torque"
         if self._client is None:
             with silenced():  # PyBullet's C code prints to stdout, which is for data
