@@ -249,3 +249,22 @@ def test_the_half_cheetah_starts_as_the_papers_code_starts_it():
         starts.append(observation[:n])
     adapter.close()
     assert np.ptp(np.array(starts), axis=0).max() > 0.2
+
+
+def test_a_torque_controlled_robot_refuses_a_policy_export_and_a_csv_trial_with_one_line(tmp_path):
+    """Both speak of a robot's joint position targets, which a torque-controlled robot's actions
+    are not: one line each, nothing written."""
+    from coadapt_lab.episode_csv import episode_from_csv
+    from coadapt_lab.errors import InvalidEpisode, LabError
+    from coadapt_lab.export_policy import export_design_policy
+    from coadapt_lab.project import init_project, start_design
+
+    with init_project(tmp_path / "lab", robot="half-cheetah", seed=0, preset="quick") as project:
+        start_design(project, project.design_space.original().as_dict(), "initial")
+        out = tmp_path / "policy.onnx"
+        with pytest.raises(LabError, match="torque-controlled") as refused:
+            export_design_policy(project, None, "onnx", out)
+        assert "\n" not in str(refused.value) and not out.exists()
+        model = RobotModel(project.design_space.original(), "half-cheetah")
+        with pytest.raises(InvalidEpisode, match="torque-controlled"):
+            episode_from_csv(tmp_path / "trial.csv", model, 60.0, project.config.task)
