@@ -58,16 +58,65 @@ def spawn_cli(*args: str) -> subprocess.Popen:
 def run_cli(
     *args: str, cwd: Path | None = None, env: dict | None = None, timeout: float = 120
 ) -> subprocess.CompletedProcess:
-    """Run the real console entry point in a subprocess, as a user would."""
-    full_env = cli_env(env)
-    return subprocess.run(
-        [*CLI, *args],
-        cwd=cwd,
-        env=full_env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+    """Run the real console entry point in its own process, as a user would (forked from
+    tests/cli_zygote.py, which has torch imported already: about 3 s saved a call)."""
+    return _zygote().run(list(args), cwd or Path.cwd(), cli_env(env), timeout)
+
+
+class _Zygote:
+    """This test process's fork server (tests/cli_zygote.py), started at its first CLI call."""
+
+    def __init__(self) -> None:
+        self.process = subprocess.Popen(
+            [sys.executable, str(Path(__file__).with_name("cli_zygote.py"))],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1,
+            # numpy's OpenBLAS would start its thread pool at import: the children's numpy runs
+            # single-threaded (torch sizes its own threads from OMP_NUM_THREADS as before)
+            env=cli_env({"OPENBLAS_NUM_THREADS": "1"}),
+        )  # fmt: skip
+        threads = self._reply()["threads"]
+        assert threads == 1, f"the CLI fork server runs {threads} threads: a fork would copy one"
+
+    def _reply(self, timeout: float | None = None) -> dict:
+        import json
+        import select
+
+        ready, _, _ = select.select([self.process.stdout], [], [], timeout)
+        if not ready:
+            raise TimeoutError
+        line = self.process.stdout.readline()
+        assert line, "the CLI fork server died"
+        return json.loads(line)
+
+    def run(self, args: list[str], cwd: Path, env: dict, timeout: float) -> subprocess.CompletedProcess:
+        import json
+        import signal
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as folder:
+            out, err = Path(folder, "stdout"), Path(folder, "stderr")
+            out.touch()
+            err.touch()
+            request = {"args": args, "cwd": str(cwd), "env": env, "out": str(out), "err": str(err)}
+            self.process.stdin.write(json.dumps(request) + "\n")
+            self.process.stdin.flush()
+            pid = self._reply()["pid"]
+            try:
+                returncode = self._reply(timeout)["returncode"]
+            except TimeoutError:
+                os.killpg(pid, signal.SIGKILL)
+                self._reply()
+                raise subprocess.TimeoutExpired([*CLI, *args], timeout, out.read_text(), err.read_text()) from None
+            return subprocess.CompletedProcess([*CLI, *args], returncode, out.read_text(), err.read_text())
+
+
+_ZYGOTE: list[_Zygote] = []
+
+
+def _zygote() -> _Zygote:
+    if not _ZYGOTE or _ZYGOTE[0].process.poll() is not None:
+        _ZYGOTE[:] = [_Zygote()]
+    return _ZYGOTE[0]
 
 
 def assert_user_error(result: subprocess.CompletedProcess, *needles: str) -> None:
