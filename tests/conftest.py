@@ -106,7 +106,9 @@ class _Zygote:
             except TimeoutError:
                 os.killpg(pid, signal.SIGKILL)
                 self._reply()
-                raise subprocess.TimeoutExpired([*CLI, *args], timeout, out.read_text(), err.read_text()) from None
+                raise subprocess.TimeoutExpired(
+                    [*CLI, *args], timeout, out.read_text(), err.read_text()
+                ) from None
             return subprocess.CompletedProcess([*CLI, *args], returncode, out.read_text(), err.read_text())
 
 
