@@ -2,13 +2,13 @@
 parent that has already imported the heavy third-party libraries (torch alone takes about 3 s
 to import on the CI's 2 cores; the suite makes about 200 CLI calls).
 
-Protocol, one JSON line each way on stdin/stdout: the parent sends {"args", "cwd", "env", "out",
-"err"}; this process forks, answers {"pid"}, waits, and answers {"returncode"} (minus the signal
-number when the child was killed, as subprocess does). The child takes the request's working
-directory and environment, writes stdout and stderr to the named files and runs the console
-entry point as `python -c "from coadapt_lab.cli import main; main()"` does: the same argv, the
-same exit status for SystemExit and for an uncaught exception (its traceback on stderr), the
-atexit handlers run. It then leaves without tearing its modules down: in a forked child that
+Protocol, one JSON line each way on stdin/stdout: the parent sends {"code", "args", "cwd", "env",
+"out", "err"}; this process forks, answers {"pid"}, waits, and answers {"returncode"} (minus the
+signal number when the child was killed, as subprocess does). The child takes the request's
+working directory, environment and PYTHONPATH, writes stdout and stderr to the named files and
+runs the code as `python -c CODE ARGS...` does (the console entry point is
+`from coadapt_lab.cli import main; main()`): the same argv and sys.path, the same exit status for
+SystemExit and for an uncaught exception (its traceback on stderr), the atexit handlers run. It then leaves without tearing its modules down: in a forked child that
 teardown touches every page torch's import wrote, copying each (1.2 s a call, measured).
 
 Only third-party modules are imported here, none of coadapt_lab (whose modules read the
@@ -27,6 +27,7 @@ import numpy  # noqa: F401
 import pybullet  # noqa: F401
 import rich.console  # noqa: F401
 import torch  # noqa: F401
+import torch._dynamo  # noqa: F401  (the first optimiser imports it: 3.5 s)
 import trimesh  # noqa: F401
 import typer  # noqa: F401
 
@@ -59,10 +60,10 @@ def run_child(request: dict) -> None:
     os.dup2(os.open(request["err"], os.O_WRONLY | os.O_TRUNC), 2)
     sys.stdin = open(os.devnull)
     sys.argv = ["-c", *request["args"]]
+    python_path = [p for p in request["env"].get("PYTHONPATH", "").split(os.pathsep) if p]
+    sys.path[:] = ["", *python_path, *sys.path[1:]]  # sys.path[0] was this file's folder
     try:
-        from coadapt_lab.cli import main
-
-        main()
+        exec(compile(request["code"], "<string>", "exec"), {"__name__": "__main__"})
         status = 0
     except SystemExit as exit_:
         status = _exit_status(exit_.code)

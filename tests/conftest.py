@@ -40,7 +40,8 @@ def project(tmp_path: Path):
         yield opened
 
 
-CLI = [sys.executable, "-c", "from coadapt_lab.cli import main; main()"]
+CLI_CODE = "from coadapt_lab.cli import main; main()"
+CLI = [sys.executable, "-c", CLI_CODE]
 
 
 def cli_env(extra: dict | None = None) -> dict:
@@ -58,9 +59,16 @@ def spawn_cli(*args: str) -> subprocess.Popen:
 def run_cli(
     *args: str, cwd: Path | None = None, env: dict | None = None, timeout: float = 120
 ) -> subprocess.CompletedProcess:
-    """Run the real console entry point in its own process, as a user would (forked from
-    tests/cli_zygote.py, which has torch imported already: about 3 s saved a call)."""
-    return _zygote().run(list(args), cwd or Path.cwd(), cli_env(env), timeout)
+    """Run the real console entry point in its own process, as a user would."""
+    return run_python(CLI_CODE, *args, cwd=cwd, env=env, timeout=timeout)
+
+
+def run_python(
+    code: str, *args: str, cwd: Path | None = None, env: dict | None = None, timeout: float = 120
+) -> subprocess.CompletedProcess:
+    """`python -c code args...` in its own process (forked from tests/cli_zygote.py, which has
+    torch imported already: about 3 s saved a call); stdin is /dev/null."""
+    return _zygote().run(code, list(args), cwd or Path.cwd(), cli_env(env), timeout)
 
 
 class _Zygote:
@@ -88,7 +96,9 @@ class _Zygote:
         assert line, "the CLI fork server died"
         return json.loads(line)
 
-    def run(self, args: list[str], cwd: Path, env: dict, timeout: float) -> subprocess.CompletedProcess:
+    def run(
+        self, code: str, args: list[str], cwd: Path, env: dict, timeout: float
+    ) -> subprocess.CompletedProcess:
         import json
         import signal
         import tempfile
@@ -97,7 +107,14 @@ class _Zygote:
             out, err = Path(folder, "stdout"), Path(folder, "stderr")
             out.touch()
             err.touch()
-            request = {"args": args, "cwd": str(cwd), "env": env, "out": str(out), "err": str(err)}
+            request = {
+                "code": code,
+                "args": args,
+                "cwd": str(cwd),
+                "env": env,
+                "out": str(out),
+                "err": str(err),
+            }
             self.process.stdin.write(json.dumps(request) + "\n")
             self.process.stdin.flush()
             pid = self._reply()["pid"]
@@ -107,9 +124,11 @@ class _Zygote:
                 os.killpg(pid, signal.SIGKILL)
                 self._reply()
                 raise subprocess.TimeoutExpired(
-                    [*CLI, *args], timeout, out.read_text(), err.read_text()
+                    [sys.executable, "-c", code, *args], timeout, out.read_text(), err.read_text()
                 ) from None
-            return subprocess.CompletedProcess([*CLI, *args], returncode, out.read_text(), err.read_text())
+            return subprocess.CompletedProcess(
+                [sys.executable, "-c", code, *args], returncode, out.read_text(), err.read_text()
+            )
 
 
 _ZYGOTE: list[_Zygote] = []

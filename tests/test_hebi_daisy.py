@@ -4,8 +4,6 @@ feeding poses over the udp-json protocol."""
 
 import json
 import socket
-import subprocess
-import sys
 import threading
 import time
 from dataclasses import replace
@@ -13,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import assert_user_error, cli_env, configure
+from conftest import assert_user_error, configure, run_python
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -200,20 +198,25 @@ WITH_BENCH_ROBOT = (
 
 def trials_on(project, *args):
     """ingest-episodes on a project, stdin not a terminal (as in a script or CI)."""
-    return subprocess.run(
-        [sys.executable, "-c", WITH_BENCH_ROBOT, "ingest-episodes", "-p", str(project.root), *args],
-        stdin=subprocess.DEVNULL,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env=cli_env({"PYTHONPATH": str(Path(__file__).parent)}),
-    )
+    return run_python(
+        WITH_BENCH_ROBOT, "ingest-episodes", "-p", str(project.root), *args,
+        timeout=300, env={"PYTHONPATH": str(Path(__file__).parent)},
+    )  # fmt: skip
 
 
 @pytest.fixture
 def short_trials(project):
     start_design(project, project.design_space.original().as_dict(), "initial")
-    opened = configure(project, sim__episode_steps=8, schedule__eval_every=0)
+    opened = configure(
+        project,
+        sim__episode_steps=8,
+        schedule__eval_every=0,
+        # the loop, not the learning: a handful of updates on small networks between trials
+        sac__hidden_size=32,
+        sac__batch_size=32,
+        schedule__individual_updates_per_episode=3,
+        schedule__population_updates_per_episode=2,
+    )
     yield opened
     opened.close()
 

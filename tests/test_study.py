@@ -5,6 +5,7 @@ rollouts on Ray actors against the serial path."""
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -16,7 +17,7 @@ from conftest import CLI, assert_user_error, cli_env, run_cli
 
 from coadapt_lab.errors import LabError
 from coadapt_lab.main_job import run_coadaptation
-from coadapt_lab.project import Project, best_evaluation_report, init_project
+from coadapt_lab.project import Project, best_evaluation_report, init_project, open_project
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
 from coadapt_lab.propose.schedule import finished_designs
 from coadapt_lab.ray_session import check_joinable, check_reachable, cluster_address
@@ -30,7 +31,7 @@ TINY = {
     "schedule.episodes_per_design": "2",
     "schedule.individual_updates_per_episode": "20",
     "schedule.population_updates_per_episode": "10",
-    "schedule.eval_every": "1",
+    "schedule.eval_every": "2",
     "schedule.population_policy_episodes": "1",
     "proposal.min_episodes_to_exploit": "1",
     "proposal.pso_particles": "50",
@@ -38,14 +39,18 @@ TINY = {
     "proposal.sim_particles": "4",
     "proposal.sim_iterations": "2",
     "sim.episode_steps": "20",
+    "sac.hidden_size": "32",
+    "sac.batch_size": "32",
 }
 SETTINGS = [arg for key, value in TINY.items() for arg in ("--set", f"{key}={value}")]
 
 
 def init_tiny(folder, *extra):
+    """A study of the Hopper: the machinery is the same for every robot, and a planar robot's
+    members need no parts exported (2 s a design of Daisy's) on the CPUs Ray shares out."""
     result = run_cli(
-        "study", "init", str(folder), "--strategies", "q,sim", "--seeds", "0,1", "--preset", "quick",
-        "--designs", "2", *SETTINGS, *extra,
+        "study", "init", str(folder), "--robot", "hopper", "--strategies", "q,sim", "--seeds", "0,1",
+        "--preset", "quick", "--designs", "2", *SETTINGS, *extra,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     return open_study(folder)
@@ -67,7 +72,7 @@ def kill_when_a_member_is_half_way(study):
     deadline = time.monotonic() + 600
     started = False
     while time.monotonic() < deadline and not started:
-        time.sleep(1)
+        time.sleep(0.2)  # a Hopper member stores its six episodes within a few seconds
         for member in study.members:
             with Project(member.path) as project:
                 if project.store.episode_summaries() and len(finished_designs(project)) < 2:
@@ -177,10 +182,12 @@ def test_a_port_that_answers_but_is_no_ray_head_is_refused_by_the_trial_join(mon
 
 @pytest.mark.slow  # a local Ray start and the search's rollouts twice
 def test_the_simulation_baseline_on_ray_actors_equals_the_serial_path(tmp_path):
+    with init_project(tmp_path / "w0", "daisy", 5, "quick", TINY) as project:
+        run_coadaptation(project, None, 1, record=False)  # the initial design and its episodes
+    shutil.copytree(tmp_path / "w0", tmp_path / "w2")
     chosen = []
     for workers in (0, 2):
-        with init_project(tmp_path / f"w{workers}", "daisy", 5, "quick", TINY) as project:
-            run_coadaptation(project, None, 1, record=False)  # the initial design and its episodes
+        with open_project(tmp_path / f"w{workers}") as project:
             proposal = propose_next(project, ProposalOptions("sim", "pso", "random", workers=workers))
             chosen.append((proposal.row.params, proposal.row.proposer))
     (serial, serial_details), (parallel, parallel_details) = chosen
