@@ -23,6 +23,7 @@ import os
 import sys
 import traceback
 
+import matplotlib.pyplot  # noqa: F401  (the report's figures; no matplotlibrc in the tests' folders)
 import numpy  # noqa: F401
 import pybullet  # noqa: F401
 import rich.console  # noqa: F401

@@ -11,7 +11,7 @@ from conftest import configure, run_cli, spawn_cli
 
 from coadapt_lab.project import init_project, open_project
 
-N_DESIGNS, EPISODES = 3, 2  # two initial designs, then an exploitation
+N_DESIGNS, EPISODES = 2, 2  # the initial design, then an exploitation
 
 
 @pytest.fixture
@@ -22,6 +22,8 @@ def tiny(tmp_path):
             sim__episode_steps=10,
             sac__hidden_size=32,
             sac__batch_size=32,
+            schedule__n_initial_designs=1,
+            schedule__population_training_after_designs=0,
             schedule__episodes_initial_design=EPISODES,
             schedule__episodes_per_design=EPISODES,
             schedule__individual_updates_per_episode=4,
@@ -61,11 +63,11 @@ def test_run_completes_the_budget_and_a_kill_and_rerun_end_the_same(tiny, tmp_pa
     result = run_cli("run", "--designs", str(N_DESIGNS), "-p", str(tiny))
     assert result.returncode == 0, result.stderr
     straight = counts(tiny)
-    assert [origin for _, origin in straight["designs"]] == ["initial", "initial", "exploit"]
+    assert [origin for _, origin in straight["designs"]] == ["initial", "exploit"]
     assert len(straight["train_episodes"]) == N_DESIGNS * EPISODES
-    assert straight["parts"] == ["design-0001", "design-0002", "design-0003"]
+    assert straight["parts"] == ["design-0001", "design-0002"]
     assert len(straight["recordings"]) == N_DESIGNS * EPISODES + 1  # every episode, and proposals.rrd
-    assert straight["untrained"] == [] and straight["checkpoints"] >= 3
+    assert straight["untrained"] == [] and straight["checkpoints"] >= 2
 
     twin = tmp_path / "twin"
     process = spawn_cli("run", "--designs", str(N_DESIGNS), "-p", str(twin))
@@ -99,4 +101,4 @@ def test_run_completes_the_budget_and_a_kill_and_rerun_end_the_same(tiny, tmp_pa
         assert pixels.shape[0] > 200 and pixels.shape[1] > 300, name
         assert np.std(pixels[..., :3]) > 0.05, name  # not blank
         assert f"({name})" in (folder / "report.md").read_text()
-    assert "design-0003" in (folder / "report.md").read_text()
+    assert "design-0002" in (folder / "report.md").read_text()

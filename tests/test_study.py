@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+import torch
 from conftest import CLI, assert_user_error, cli_env, run_cli
 
 from coadapt_lab.errors import LabError
@@ -22,6 +23,7 @@ from coadapt_lab.propose.proposer import ProposalOptions, propose_next
 from coadapt_lab.propose.schedule import finished_designs
 from coadapt_lab.ray_session import check_joinable, check_reachable, cluster_address
 from coadapt_lab.study import open_study
+from coadapt_lab.study_runner import run_member
 
 # every budget at its smallest: the machinery, not the learning
 TINY = {
@@ -88,15 +90,20 @@ def kill_when_a_member_is_half_way(study):
     return kept
 
 
-@pytest.mark.slow  # local Ray starts and four tiny co-adaptations on two CPUs, one run killed
-def test_a_tiny_study_survives_a_kill_names_a_failed_member_and_reports_what_its_members_stored(tmp_path):
-    study = init_tiny(tmp_path / "study")
-    failing = study.member("q-seed1").path / "coadapt.toml"  # its critic is never trained: refused
+def make_q_seed1_fail(study):
+    """Its critic is never trained, so its first proposal is refused."""
+    failing = study.member("q-seed1").path / "coadapt.toml"
     failing.write_text(
         failing.read_text().replace(
             "population_training_after_designs = 0", "population_training_after_designs = 5"
         )
     )
+
+
+@pytest.mark.slow  # local Ray starts twice and four tiny co-adaptations on two CPUs, one run killed
+def test_a_tiny_study_survives_a_kill_and_names_a_failed_member(tmp_path):
+    study = init_tiny(tmp_path / "study")
+    make_q_seed1_fail(study)
     kept = kill_when_a_member_is_half_way(study)
     assert any(ids and len(ids) < 6 for ids in kept.values())  # somebody really was cut off
 
@@ -116,6 +123,20 @@ def test_a_tiny_study_survives_a_kill_names_a_failed_member_and_reports_what_its
     status = json.loads(run_cli("study", "status", str(study.root), "--json").stdout)
     states = {m["member"]: m["state"] for m in status["members"]}
     assert states == {"q-seed0": "done", "q-seed1": "failed", "sim-seed0": "done", "sim-seed1": "done"}
+
+
+def test_the_study_report_is_what_its_members_stored(tmp_path):
+    """The report reads the members' stores, however they were run: here each member's Ray task
+    body runs in this process (the run on Ray is the test above)."""
+    study = init_tiny(tmp_path / "study")
+    make_q_seed1_fail(study)
+    for member in study.members:
+        try:
+            run_member(str(member.path), study.designs, torch.get_num_threads(), record=False)
+        except LabError as error:
+            assert member.name == "q-seed1" and "population critic is untrained" in str(error)
+    status = json.loads(run_cli("study", "status", str(study.root), "--json").stdout)
+    assert {m["member"]: m["state"] for m in status["members"]}["q-seed1"] == "failed"
 
     report = run_cli("study", "report", str(study.root), "--json")
     assert report.returncode == 0, report.stderr
