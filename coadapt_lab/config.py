@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from coadapt_lab.errors import ConfigError
+from coadapt_lab.learn.input_scaling import SCALINGS
 from coadapt_lab.robot_description import robot_description
 from coadapt_lab.tasks import Task, WalkForward
 
@@ -46,6 +47,10 @@ class SACConfig:
     # the update as one torch.compile graph (learn/compiled.py): on | off | auto (timed once per
     # machine and network size, the answer cached in ~/.cache/coadapt-lab)
     compile: str = "auto"
+    # what the networks see of an observation (learn/input_scaling.py): none | joint-ranges (each
+    # joint's position over its range to [-1, 1], its speed x 0.1: the paper's code). Stored
+    # episodes keep rad and rad/s either way
+    observation_scaling: str = "none"
 
 
 @dataclass(frozen=True)
@@ -403,6 +408,8 @@ def _check_values(config: Config, path: Path, text: str) -> None:
         fail("sac", "matmul_precision", "auto, float32 or bfloat16")
     if config.sac.compile not in ("auto", "on", "off"):
         fail("sac", "compile", "auto, on or off")
+    if config.sac.observation_scaling not in SCALINGS:
+        fail("sac", "observation_scaling", " or ".join(SCALINGS))
     for f in fields(SACConfig):
         if f.type in ("int", "float") and getattr(config.sac, f.name) <= 0:
             fail("sac", f.name, "a positive number")

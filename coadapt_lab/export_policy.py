@@ -18,6 +18,7 @@ from torch import nn
 
 from coadapt_lab.errors import LabError
 from coadapt_lab.files import atomic_write_bytes
+from coadapt_lab.learn.input_scaling import InputScaling, input_scaling
 from coadapt_lab.learn.networks import Actor
 from coadapt_lab.robot import RobotModel
 from coadapt_lab.robot_description import BASE_OBSERVABLES
@@ -30,9 +31,24 @@ class DeployedPolicy(nn.Module):
     (B, n_joints) in rad: the policy's targets, moved from the previous ones by no more than each
     joint's top speed over one control period (the simulation ramps its targets the same way)."""
 
-    def __init__(self, actor: Actor, scaled_design: np.ndarray, model: RobotModel, control_hz: float):
+    def __init__(
+        self,
+        actor: Actor,
+        scaled_design: np.ndarray,
+        model: RobotModel,
+        control_hz: float,
+        input_scaling: InputScaling | None = None,
+    ):
         super().__init__()
         self.actor = copy.deepcopy(actor).eval()
+        n_obs = len(model.observation_names)
+        offset, scale = (
+            (np.zeros(n_obs), np.ones(n_obs))
+            if input_scaling is None
+            else (input_scaling.offset, input_scaling.scale)
+        )  # what the networks see of an observation, as the agent feeds them
+        self.register_buffer("obs_offset", torch.as_tensor(offset, dtype=torch.float32))
+        self.register_buffer("obs_scale", torch.as_tensor(scale, dtype=torch.float32))
         stand = torch.as_tensor(model.stand_pose, dtype=torch.float32)
         self.register_buffer("design", torch.as_tensor(scaled_design, dtype=torch.float32)[None])
         self.register_buffer("stand", stand)
@@ -41,7 +57,8 @@ class DeployedPolicy(nn.Module):
         self.register_buffer("max_step", torch.as_tensor(max_steps(model, control_hz), dtype=torch.float32))
 
     def forward(self, observation: torch.Tensor, previous_targets: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([observation, self.design.expand(observation.shape[0], -1)], dim=1)
+        seen = (observation - self.obs_offset) * self.obs_scale
+        x = torch.cat([seen, self.design.expand(observation.shape[0], -1)], dim=1)
         action = self.actor.deterministic(x)
         wanted = self.stand + torch.where(action >= 0, action * self.up, action * self.down)
         return torch.clamp(wanted, previous_targets - self.max_step, previous_targets + self.max_step)
@@ -109,8 +126,11 @@ def export_design_policy(
             "population policy for its first trials (--population)"
         )
     layout = episode_layout(project)
+    scaling = input_scaling(
+        config.sac.observation_scaling, RobotModel(space.original(), config.project.robot)
+    )
     agent = CoadaptationAgent(
-        layout.n_obs, layout.n_act, space.dim, config.sac, config.schedule, project.seed
+        layout.n_obs, layout.n_act, space.dim, config.sac, config.schedule, project.seed, scaling
     )
     if found is not None:
         agent.load_state_dict(found[1])
@@ -118,7 +138,7 @@ def export_design_policy(
     model = RobotModel(design, config.project.robot)
     actor = (agent.population if population else agent.individual).actor
     control_hz = config.sim.control_hz
-    policy = DeployedPolicy(actor, space.to_unit(design.vector), model, control_hz)
+    policy = DeployedPolicy(actor, space.to_unit(design.vector), model, control_hz, scaling)
     description = _sidecar(model, layout.n_obs, control_hz) | {
         "format": fmt,
         "policy": "population" if population else "individual",

@@ -23,6 +23,13 @@ def _share_the_cores_between_workers() -> None:
 _share_the_cores_between_workers()
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The files that hold a slow test first: `make test` hands each of two workers a file at a
+    time, and a long file started last would leave one worker waiting on the other."""
+    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow_files)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def private_cache(tmp_path_factory):
     """sac.compile = auto records its per-machine choice under $XDG_CACHE_HOME: not the user's."""

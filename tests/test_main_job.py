@@ -56,6 +56,7 @@ def _last_trained(project):
     return rows[0]["after_episode_id"] if rows else 0
 
 
+@pytest.mark.slow  # three runs of the main job (one killed) exporting Daisy's parts, and a report
 def test_run_completes_the_budget_and_a_kill_and_rerun_end_the_same(tiny, tmp_path):
     import shutil
 

@@ -140,6 +140,7 @@ def test_the_first_five_designs_are_the_original_and_four_seeded_random_ones_tha
     assert all(d.origin == "initial" for d in project.store.designs())
 
 
+@pytest.mark.slow  # its fixture trains the critic once for the module: about 20 s
 def test_the_exploit_proposal_finds_the_known_best_design_and_beats_random(trained):
     space = trained.design_space
     proposal = propose_next(trained, Q)

@@ -17,6 +17,7 @@ import torch
 
 from coadapt_lab.config import SACConfig, ScheduleConfig
 from coadapt_lab.learn.buffers import ReplayData
+from coadapt_lab.learn.input_scaling import InputScaling
 from coadapt_lab.learn.sac import SAC
 
 Progress = Callable[[int, int], None]  # (updates done, updates)
@@ -43,10 +44,19 @@ def one_thread() -> Iterator[None]:
 
 class CoadaptationAgent:
     def __init__(
-        self, n_obs: int, n_act: int, n_design: int, sac: SACConfig, schedule: ScheduleConfig, seed: int
+        self,
+        n_obs: int,
+        n_act: int,
+        n_design: int,
+        sac: SACConfig,
+        schedule: ScheduleConfig,
+        seed: int,
+        input_scaling: InputScaling | None = None,
     ):
         self.sac_config, self.schedule = sac, schedule
-        self.init_args = (n_obs, n_act, n_design, sac, schedule, seed)  # to build a copy elsewhere
+        self.input_scaling = input_scaling  # what the networks see of an observation
+        # to build a copy elsewhere
+        self.init_args = (n_obs, n_act, n_design, sac, schedule, seed, input_scaling)
         self.generator = torch.Generator().manual_seed(seed)
         torch.manual_seed(seed)  # network initialisation
         self.rng = np.random.default_rng(seed)  # minibatch indices
@@ -68,6 +78,10 @@ class CoadaptationAgent:
         """A trial's own exploration noise, from its seed: a trial run again (after a stop, in
         another process) draws the same, and two trials never share it, trained on or not."""
         return torch.Generator().manual_seed(seed)
+
+    def network_input(self, observations: np.ndarray) -> np.ndarray:
+        """Observations (..., n_obs) in the robot's units as the networks see them."""
+        return observations if self.input_scaling is None else self.input_scaling(observations)
 
     # training ----------------------------------------------------------------------------
     def train(
@@ -107,7 +121,8 @@ class CoadaptationAgent:
         """(n_act,) action in [-1, 1] for one observation of the robot; a stochastic action
         draws from `noise` (a trial's own, `trial_noise`) or else the agent's generator."""
         sac = self.population if population else self.individual
-        x = torch.from_numpy(np.concatenate([observation, scaled_design]).astype(np.float32))[None]
+        seen = self.network_input(observation)
+        x = torch.from_numpy(np.concatenate([seen, scaled_design]).astype(np.float32))[None]
         with torch.no_grad(), one_thread():
             if deterministic:
                 action = sac.actor.deterministic(x)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import logging
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,7 +21,11 @@ from coadapt_lab.episodes import Episode
 from coadapt_lab.learn.agent import CoadaptationAgent
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.checkpoints import load_latest, save_checkpoint
+from coadapt_lab.learn.input_scaling import input_scaling
 from coadapt_lab.project import Project
+
+if TYPE_CHECKING:
+    from coadapt_lab.robot import RobotModel
 
 log = logging.getLogger("coadapt_lab")
 
@@ -28,12 +33,19 @@ Progress = Callable[[int, int], None]  # (done, total)
 
 
 class Learner:
-    def __init__(self, project: Project, n_obs: int, n_act: int):
+    def __init__(self, project: Project, model: RobotModel):
         self.project = project
         config = project.config
         self.schedule = config.schedule
+        n_obs, n_act = len(model.observation_names), model.n_joints
         self.agent = CoadaptationAgent(
-            n_obs, n_act, project.design_space.dim, config.sac, config.schedule, project.seed
+            n_obs,
+            n_act,
+            project.design_space.dim,
+            config.sac,
+            config.schedule,
+            project.seed,
+            input_scaling(config.sac.observation_scaling, model),
         )
         self.replay = ReplayData(n_obs, n_act, {})
         self.last_trained_episode = 0
@@ -55,11 +67,11 @@ class Learner:
 
     @classmethod
     def open(cls, project: Project) -> Learner:
-        """The learner for a project's robot, sized from its robot description."""
+        """The learner for a project's robot, sized from its robot description (the original
+        design's model: the networks serve every design)."""
         from coadapt_lab.robot import RobotModel
 
-        model = RobotModel(project.design_space.original(), project.config.project.robot)
-        return cls(project, n_obs=len(model.observation_names), n_act=model.n_joints)
+        return cls(project, RobotModel(project.design_space.original(), project.config.project.robot))
 
     # data --------------------------------------------------------------------------------
     def scaled_design(self, design_id: int) -> np.ndarray:
@@ -74,7 +86,7 @@ class Learner:
         self.replay.add(
             EpisodeArrays(
                 design_id=design_id,
-                observations=arrays["observations"],
+                observations=self.agent.network_input(arrays["observations"]),
                 actions=arrays["actions"],
                 rewards=arrays["rewards"],
                 terminated=terminated,
