@@ -16,7 +16,7 @@ import manifold3d
 import numpy as np
 import trimesh
 
-from coadapt_lab.fabricate import SECTIONS, Interface, Part, SegmentTemplate, bolt_positions
+from coadapt_lab.fabricate import SECTIONS, Interface, Part, SegmentTemplate, as_solid, bolt_positions
 from coadapt_lab.robot import RobotModel, rpy_matrix
 from coadapt_lab.robot_meshes import link_meshes
 
@@ -116,13 +116,7 @@ class _Solids:
 
     def _solid(self, name: str, meshes: dict[str, trimesh.Trimesh]) -> manifold3d.Manifold:
         if name not in self._solids:
-            mesh = meshes[name]
-            self._solids[name] = manifold3d.Manifold(
-                manifold3d.Mesh(
-                    vert_properties=np.asarray(mesh.vertices, dtype=np.float32),
-                    tri_verts=np.asarray(mesh.faces, dtype=np.uint32),
-                )
-            )
+            self._solids[name] = as_solid(meshes[name])
         return self._solids[name]
 
 

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 import trimesh
+from manifold3d import Manifold, Mesh, OpType
 
 from coadapt_lab.designs import Design
 from coadapt_lab.errors import ConfigError, LabError
@@ -213,24 +214,48 @@ def _fits(mesh: trimesh.Trimesh, bed: tuple[float, float, float]) -> bool:
 
 
 # geometry --------------------------------------------------------------------------------------
-def _cylinder(radius: float, start: Any, end: Any) -> trimesh.Trimesh:
-    return trimesh.creation.cylinder(
-        radius=radius, segment=np.array([start, end], dtype=float), sections=SECTIONS
+# A segment is built as a tree of solids in manifold3d (trimesh's own boolean engine) and made a
+# mesh once at the end: converting every intermediate to a trimesh and back took half of a
+# design's export (1 s of 2, measured).
+def as_solid(mesh: trimesh.Trimesh) -> Manifold:
+    """A closed mesh as a manifold3d solid (for booleans and volumes)."""
+    return Manifold(
+        Mesh(
+            vert_properties=np.asarray(mesh.vertices, dtype=np.float32),
+            tri_verts=np.asarray(mesh.faces, dtype=np.uint32),
+        )
     )
 
 
-def _box(low: Any, high: Any) -> trimesh.Trimesh:
+def _mesh(solid: Manifold) -> trimesh.Trimesh:
+    out = solid.to_mesh()
+    return trimesh.Trimesh(vertices=out.vert_properties[:, :3], faces=out.tri_verts, process=False)
+
+
+def _cylinder(radius: float, start: Any, end: Any) -> Manifold:
+    return as_solid(
+        trimesh.creation.cylinder(
+            radius=radius, segment=np.array([start, end], dtype=float), sections=SECTIONS
+        )
+    )
+
+
+def _box(low: Any, high: Any) -> Manifold:
     low, high = np.asarray(low, float), np.asarray(high, float)
-    return trimesh.creation.box(extents=high - low).apply_translation((low + high) / 2)
+    return as_solid(trimesh.creation.box(extents=high - low).apply_translation((low + high) / 2))
 
 
-def _union(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
-    return trimesh.boolean.union(meshes, engine="manifold")
+def _sphere(radius: float, centre: Any) -> Manifold:
+    return as_solid(trimesh.creation.icosphere(subdivisions=4, radius=radius).apply_translation(centre))
 
 
-def _minus(mesh: trimesh.Trimesh, cutters: list[trimesh.Trimesh]) -> trimesh.Trimesh:
-    """`mesh` less every cutter (united first: a hole and its counterbore overlap)."""
-    return mesh.difference(_union(cutters), engine="manifold") if cutters else mesh
+def _union(solids: list[Manifold]) -> Manifold:
+    return Manifold.batch_boolean(solids, OpType.Add)
+
+
+def _minus(solid: Manifold, cutters: list[Manifold]) -> Manifold:
+    """`solid` less every cutter (united first: a hole and its counterbore overlap)."""
+    return solid - _union(cutters) if cutters else solid
 
 
 def bolt_positions(interface: Interface, at_x: float) -> list[tuple[float, float]]:
@@ -242,7 +267,7 @@ def bolt_positions(interface: Interface, at_x: float) -> list[tuple[float, float
 
 def _bracket(
     t: SegmentTemplate, interface: Interface, g: SegmentGeometry, distal: bool
-) -> tuple[trimesh.Trimesh, list[trimesh.Trimesh], float]:
+) -> tuple[Manifold, list[Manifold], float]:
     """An interface plate flat on an actuator face, its tongue and the web down to the leg's
     plane; returns it, its drills (holes and counterbores) and the x where the web ends towards
     the beam. The proximal plate sits on the +y face (the driving actuator's output), the distal
@@ -277,11 +302,7 @@ def solid_segment(t: SegmentTemplate, g: SegmentGeometry) -> trimesh.Trimesh:
     bodies, drills = [near], list(near_drills)
     if g.foot_radius:
         end = g.length
-        bodies.append(
-            trimesh.creation.icosphere(subdivisions=4, radius=g.foot_radius).apply_translation(
-                [g.length, 0, 0]
-            )
-        )
+        bodies.append(_sphere(g.foot_radius, [g.length, 0, 0]))
     else:
         far, far_drills, end = _bracket(t, t.housing, g, distal=True)
         bodies.append(far)
@@ -290,7 +311,7 @@ def solid_segment(t: SegmentTemplate, g: SegmentGeometry) -> trimesh.Trimesh:
         _cylinder(g.tube_outer, [start, 0, 0], [end, 0, 0]),
         [_cylinder(g.tube_outer - t.solid_wall, [start - 1, 0, 0], [end + 1, 0, 0])],
     )
-    return _minus(_union([*bodies, beam]), drills)
+    return _mesh(_minus(_union([*bodies, beam]), drills))
 
 
 def socket_bottoms(t: SegmentTemplate, g: SegmentGeometry) -> tuple[float, float]:
@@ -304,7 +325,7 @@ def socket_bottoms(t: SegmentTemplate, g: SegmentGeometry) -> tuple[float, float
 
 def _socket(
     t: SegmentTemplate, g: SegmentGeometry, bottom: float, toward: float
-) -> tuple[trimesh.Trimesh, list[trimesh.Trimesh]]:
+) -> tuple[Manifold, list[Manifold]]:
     """A collar from a socket bottom at x = bottom along `toward`, with its bore and retention."""
     mouth = bottom + toward * t.socket_depth
     collar = _cylinder(g.tube_outer + t.collar_wall, [bottom, 0, 0], [mouth, 0, 0])
@@ -326,15 +347,13 @@ def socketed_ends(t: SegmentTemplate, g: SegmentGeometry) -> tuple[trimesh.Trime
     collar, cutters = _socket(t, g, near_bottom, 1.0)
     proximal = _minus(_union([near, collar]), near_drills + cutters)
     if g.foot_radius:
-        far = trimesh.creation.icosphere(subdivisions=4, radius=g.foot_radius).apply_translation(
-            [g.length, 0, 0]
-        )
-        far_drills: list[trimesh.Trimesh] = []
+        far = _sphere(g.foot_radius, [g.length, 0, 0])
+        far_drills: list[Manifold] = []
     else:
         far, far_drills, _ = _bracket(t, t.housing, g, distal=True)
     collar, cutters = _socket(t, g, far_bottom, -1.0)
     distal = _minus(_union([far, collar]), far_drills + cutters)
-    return proximal, distal
+    return _mesh(proximal), _mesh(distal)
 
 
 # parts of a design -----------------------------------------------------------------------------
