@@ -2,9 +2,10 @@
 parent that has already imported the heavy third-party libraries (torch alone takes about 3 s
 to import on the CI's 2 cores; the suite makes about 200 CLI calls).
 
-Protocol, one JSON line each way on stdin/stdout: the parent sends {"code", "args", "cwd", "env",
-"out", "err"}; this process forks, answers {"pid"}, waits, and answers {"returncode"} (minus the
-signal number when the child was killed, as subprocess does). The child takes the request's
+Protocol, JSON lines on stdin/stdout: the parent sends {"code", "args", "cwd", "env", "out",
+"err"}; this process forks and answers {"pid"}, and when a child ends, {"exited": pid,
+"returncode"} (minus the signal number when it was killed, as subprocess says). "err" may be a
+FIFO the parent reads as the child writes (a spawned process's stderr). The child takes the request's
 working directory, environment and PYTHONPATH, writes stdout and stderr to the named files and
 runs the code as `python -c CODE ARGS...` does (the console entry point is
 `from coadapt_lab.cli import main; main()`): the same argv and sys.path, the same exit status for
@@ -20,8 +21,12 @@ lock held by a thread that no longer exists. The parent checks that this process
 import atexit
 import json
 import os
+import select
+import signal
+import stat
 import sys
 import traceback
+from collections.abc import Iterator
 
 import matplotlib.pyplot  # noqa: F401  (the report's figures; no matplotlibrc in the tests' folders)
 import numpy  # noqa: F401
@@ -37,28 +42,63 @@ def serve() -> None:
     replies = os.fdopen(os.dup(1), "w", buffering=1)
     os.dup2(os.open(os.devnull, os.O_RDWR), 1)  # nothing this process prints reaches the protocol
     replies.write(json.dumps({"threads": len(os.listdir("/proc/self/task"))}) + "\n")
-    for line in sys.stdin:
-        request = json.loads(line)
+    children: set[int] = set()
+    for request in _requests(children, replies):
+        out, err = _output(request["out"]), _output(request["err"])  # the child's, open before it runs
         sys.stdout.flush()
         sys.stderr.flush()
         pid = os.fork()
         if pid == 0:
             os.dup2(os.open(os.devnull, os.O_WRONLY), replies.fileno())  # the child keeps no pipe
-            run_child(request)  # never returns
+            run_child(request, out, err)  # never returns
+        os.close(out)
+        os.close(err)
+        children.add(pid)
         replies.write(json.dumps({"pid": pid}) + "\n")
-        _, status = os.waitpid(pid, 0)
-        replies.write(json.dumps({"returncode": os.waitstatus_to_exitcode(status)}) + "\n")
 
 
-def run_child(request: dict) -> None:
+def _requests(children: set[int], replies) -> Iterator[dict]:
+    """Each request line from stdin as it comes; meanwhile each child that ends is reaped and
+    reported, {"exited": pid, "returncode": ...}, so several children may run at once."""
+    pending = b""
+    while True:
+        ready, _, _ = select.select([0], [], [], 0.02)
+        if ready:
+            chunk = os.read(0, 65536)
+            if not chunk:
+                return
+            pending += chunk
+            while b"\n" in pending:
+                line, pending = pending.split(b"\n", 1)
+                yield json.loads(line)
+        for pid in list(children):
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                children.discard(pid)
+                exited = {"exited": pid, "returncode": os.waitstatus_to_exitcode(status)}
+                replies.write(json.dumps(exited) + "\n")
+
+
+def _output(path: str) -> int:
+    """A file the child writes: truncated, or a FIFO the parent already reads (a stream)."""
+    if stat.S_ISFIFO(os.stat(path).st_mode):
+        fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)  # the reader is there: this cannot block
+        os.set_blocking(fd, True)
+        return fd
+    return os.open(path, os.O_WRONLY | os.O_TRUNC)
+
+
+def run_child(request: dict, out: int, err: int) -> None:
     os.setpgid(0, 0)  # its own process group, so a timeout can kill what it started too
     os.chdir(request["cwd"])
     os.environ.clear()
     os.environ.update(request["env"])
     devnull = os.open(os.devnull, os.O_RDONLY)
     os.dup2(devnull, 0)
-    os.dup2(os.open(request["out"], os.O_WRONLY | os.O_TRUNC), 1)
-    os.dup2(os.open(request["err"], os.O_WRONLY | os.O_TRUNC), 2)
+    os.dup2(out, 1)
+    os.dup2(err, 2)
+    os.close(out)
+    os.close(err)
     sys.stdin = open(os.devnull)
     sys.argv = ["-c", *request["args"]]
     python_path = [p for p in request["env"].get("PYTHONPATH", "").split(os.pathsep) if p]
@@ -68,6 +108,13 @@ def run_child(request: dict) -> None:
         status = 0
     except SystemExit as exit_:
         status = _exit_status(exit_.code)
+    except KeyboardInterrupt:
+        traceback.print_exc()  # as the interpreter does: then it dies of the SIGINT itself
+        atexit._run_exitfuncs()
+        sys.stderr.flush()
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGINT)
+        os._exit(128 + signal.SIGINT)  # not reached
     except BaseException:
         traceback.print_exc()
         status = 1

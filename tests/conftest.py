@@ -1,7 +1,10 @@
 import os
+import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
@@ -56,11 +59,10 @@ def cli_env(extra: dict | None = None) -> dict:
     return {**env, "NO_COLOR": "1", "PYTHONUNBUFFERED": "1", **(extra or {})}
 
 
-def spawn_cli(*args: str) -> subprocess.Popen:
-    """Start the console entry point without waiting (to signal or kill it); stderr is piped."""
-    return subprocess.Popen(
-        [*CLI, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=cli_env()
-    )
+def spawn_cli(*args: str) -> "ForkedProcess":
+    """Start the console entry point without waiting (to signal or kill it); its stderr is a
+    stream to read as it writes, stdout goes nowhere."""
+    return _zygote().spawn(CLI_CODE, list(args), Path.cwd(), cli_env())
 
 
 def run_cli(
@@ -84,58 +86,108 @@ class _Zygote:
     def __init__(self) -> None:
         self.process = subprocess.Popen(
             [sys.executable, str(Path(__file__).with_name("cli_zygote.py"))],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0,
             # numpy's OpenBLAS would start its thread pool at import: the children's numpy runs
             # single-threaded (torch sizes its own threads from OMP_NUM_THREADS as before)
             env=cli_env({"OPENBLAS_NUM_THREADS": "1"}),
         )  # fmt: skip
-        threads = self._reply()["threads"]
+        self._pending = b""
+        self.exits: dict[int, int] = {}  # pid -> return code, of the children that ended
+        threads = self._message()["threads"]
         assert threads == 1, f"the CLI fork server runs {threads} threads: a fork would copy one"
 
-    def _reply(self, timeout: float | None = None) -> dict:
+    def _message(self, timeout: float | None = None) -> dict:
+        """The server's next message; an exit it reports is noted on the way."""
         import json
         import select
 
-        ready, _, _ = select.select([self.process.stdout], [], [], timeout)
-        if not ready:
-            raise TimeoutError
-        line = self.process.stdout.readline()
-        assert line, "the CLI fork server died"
-        return json.loads(line)
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while b"\n" not in self._pending:
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            if not select.select([self.process.stdout], [], [], left)[0]:
+                raise TimeoutError
+            chunk = os.read(self.process.stdout.fileno(), 65536)
+            assert chunk, "the CLI fork server died"
+            self._pending += chunk
+        line, self._pending = self._pending.split(b"\n", 1)
+        message = json.loads(line)
+        if "exited" in message:
+            self.exits[message["exited"]] = message["returncode"]
+        return message
+
+    def start(self, code: str, args: list[str], cwd: Path, env: dict, out: Path, err: Path) -> int:
+        import json
+
+        request = {"code": code, "args": args, "cwd": str(cwd), "env": env, "out": str(out), "err": str(err)}
+        self.process.stdin.write((json.dumps(request) + "\n").encode())
+        while "pid" not in (message := self._message()):
+            pass
+        return message["pid"]
+
+    def wait(self, pid: int, timeout: float | None = None) -> int:
+        """The child's return code once it ends; TimeoutError if it runs past `timeout`."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while pid not in self.exits:
+            self._message(None if deadline is None else max(0.0, deadline - time.monotonic()))
+        return self.exits.pop(pid)
 
     def run(
         self, code: str, args: list[str], cwd: Path, env: dict, timeout: float
     ) -> subprocess.CompletedProcess:
-        import json
         import signal
         import tempfile
 
+        command = [sys.executable, "-c", code, *args]
         with tempfile.TemporaryDirectory() as folder:
             out, err = Path(folder, "stdout"), Path(folder, "stderr")
             out.touch()
             err.touch()
-            request = {
-                "code": code,
-                "args": args,
-                "cwd": str(cwd),
-                "env": env,
-                "out": str(out),
-                "err": str(err),
-            }
-            self.process.stdin.write(json.dumps(request) + "\n")
-            self.process.stdin.flush()
-            pid = self._reply()["pid"]
+            pid = self.start(code, args, cwd, env, out, err)
             try:
-                returncode = self._reply(timeout)["returncode"]
+                returncode = self.wait(pid, timeout)
             except TimeoutError:
                 os.killpg(pid, signal.SIGKILL)
-                self._reply()
-                raise subprocess.TimeoutExpired(
-                    [sys.executable, "-c", code, *args], timeout, out.read_text(), err.read_text()
-                ) from None
-            return subprocess.CompletedProcess(
-                [sys.executable, "-c", code, *args], returncode, out.read_text(), err.read_text()
-            )
+                self.wait(pid)
+                raise subprocess.TimeoutExpired(command, timeout, out.read_text(), err.read_text()) from None
+            return subprocess.CompletedProcess(command, returncode, out.read_text(), err.read_text())
+
+    def spawn(self, code: str, args: list[str], cwd: Path, env: dict) -> "ForkedProcess":
+        import tempfile
+
+        folder = Path(tempfile.mkdtemp())
+        fifo = folder / "stderr"
+        os.mkfifo(fifo)
+        reader = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)  # there, so the server's writer opens
+        pid = self.start(code, args, cwd, env, Path(os.devnull), fifo)
+        os.set_blocking(reader, True)  # the child holds the writing end from now on
+        return ForkedProcess(self, pid, os.fdopen(reader, "r"), folder)
+
+
+class ForkedProcess:
+    """A spawned CLI process as the tests use subprocess.Popen: pid, stderr, send_signal, wait,
+    communicate, returncode."""
+
+    def __init__(self, server: _Zygote, pid: int, stderr: Any, folder: Path) -> None:
+        self.server, self.pid, self.stderr, self._folder = server, pid, stderr, folder
+        self.returncode: int | None = None
+
+    def send_signal(self, signum: int) -> None:
+        if self.returncode is None:
+            os.kill(self.pid, signum)
+
+    def wait(self, timeout: float | None = None) -> int:
+        if self.returncode is None:
+            try:
+                self.returncode = self.server.wait(self.pid, timeout)
+            except TimeoutError:
+                raise subprocess.TimeoutExpired(CLI, timeout) from None
+            shutil.rmtree(self._folder, ignore_errors=True)  # the FIFO; the stream stays readable
+        return self.returncode
+
+    def communicate(self, timeout: float | None = None) -> tuple[None, str]:
+        rest = self.stderr.read()  # to the end: the child closed its stderr
+        self.wait(timeout)
+        return None, rest
 
 
 _ZYGOTE: list[_Zygote] = []
