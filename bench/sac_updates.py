@@ -3,6 +3,7 @@ sizes: our eager (autograd) and compiled paths beside Stable-Baselines3's SAC wi
 networks and batch, in the same run, then the time of one simulated episode's training.
 
     pip install -e '.[bench]'; python bench/sac_updates.py [--updates 300] [--repeats 3]
+                                                           [--episode-updates 1000,250]
 
 Sizes: Daisy's 43 observations + 9 design inputs, 18 actions, 3 x 200 hidden, batch 256. Each
 path is timed `--repeats` times, interleaved, and the median is reported. Targets (issue 18): the
@@ -71,15 +72,16 @@ class Ours:
         return n_updates / (time.perf_counter() - started)
 
 
-def episode_training_s(replay: ReplayData, compile_update: str) -> float:
-    """One simulated episode's training round at issue 18's schedule, with its checkpoint."""
+def episode_training_s(replay: ReplayData, compile_update: str, updates: tuple[int, int]) -> float:
+    """One simulated episode's training round (individual, population updates; issue 18's
+    schedule is 1000, 250), with its checkpoint."""
     agent = CoadaptationAgent(
         N_OBS, N_ACT, N_DESIGN, SACConfig(compile=compile_update), ScheduleConfig(), seed=0
     )
     agent.activate_design(1)
     agent.train(replay, 20, 20)  # compile (or load) outside the timing, as a running job has
     started = time.perf_counter()
-    agent.train(replay, 1000, 250)
+    agent.train(replay, *updates)
     with tempfile.TemporaryDirectory() as scratch:
         buffer = io.BytesIO()
         torch.save(agent.state_dict(), buffer)
@@ -138,6 +140,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--updates", type=int, default=300)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--episode-updates",
+        type=lambda s: tuple(map(int, s.split(","))),
+        default=(1000, 250),
+        help="individual,population updates of the one-episode timing",
+    )
     args = parser.parse_args()
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     replay = filled_replay()
@@ -161,10 +169,14 @@ def main() -> None:
     print(f"eager / SB3: {median['coadapt-lab eager'] / sb3:.2f}x")
     print(f"compiled / SB3: {median['coadapt-lab compiled'] / sb3:.2f}x  (target >= 2.5x)")
     for path in ("off", "on"):
-        seconds = statistics.median(episode_training_s(replay, path) for _ in range(args.repeats))
+        seconds = statistics.median(
+            episode_training_s(replay, path, args.episode_updates) for _ in range(args.repeats)
+        )
         label = "compiled" if path == "on" else "eager"
+        individual, population = args.episode_updates
         print(
-            f"one episode's training (1000 + 250 updates + checkpoint), {label}: {seconds:.2f} s  (target <= 4 s)"
+            f"one episode's training ({individual} + {population} updates + checkpoint), {label}: "
+            f"{seconds:.2f} s  (target <= 4 s at 1000 + 250)"
         )
 
 

@@ -26,7 +26,7 @@ smoke export_parts --repeats 1
 smoke hebi_loop --steps 100
 smoke ingest --files 6
 smoke recording_overhead --episodes 1
-smoke sac_updates --updates 5 --repeats 1
+smoke sac_updates --updates 5 --repeats 1 --episode-updates 5,2
 smoke sim_speed --steps 50 --rounds 1
 smoke physics_audit --designs 0 --robots walker
 smoke learn_pendulum --episodes 3 --updates 5 --variants float32-off
