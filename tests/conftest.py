@@ -39,6 +39,12 @@ def private_cache(tmp_path_factory):
     os.environ["XDG_CACHE_HOME"] = str(tmp_path_factory.mktemp("cache"))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def cli_server(private_cache) -> None:
+    """The CLI fork server starts with the session, its imports beside the first tests."""
+    _zygote()
+
+
 @pytest.fixture(scope="session")
 def space() -> DesignSpace:
     return DesignSpace.for_robot("daisy")
@@ -93,8 +99,13 @@ class _Zygote:
         )  # fmt: skip
         self._pending = b""
         self.exits: dict[int, int] = {}  # pid -> return code, of the children that ended
-        threads = self._message()["threads"]
-        assert threads == 1, f"the CLI fork server runs {threads} threads: a fork would copy one"
+        self._ready = False  # its imports take about 8 s: they run while the first tests do
+
+    def _wait_ready(self) -> None:
+        if not self._ready:
+            threads = self._message()["threads"]
+            assert threads == 1, f"the CLI fork server runs {threads} threads: a fork would copy one"
+            self._ready = True
 
     def _message(self, timeout: float | None = None) -> dict:
         """The server's next message; an exit it reports is noted on the way."""
@@ -118,6 +129,7 @@ class _Zygote:
     def start(self, code: str, args: list[str], cwd: Path, env: dict, out: Path, err: Path) -> int:
         import json
 
+        self._wait_ready()
         request = {"code": code, "args": args, "cwd": str(cwd), "env": env, "out": str(out), "err": str(err)}
         self.process.stdin.write((json.dumps(request) + "\n").encode())
         while "pid" not in (message := self._message()):

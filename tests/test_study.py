@@ -47,12 +47,12 @@ TINY = {
 SETTINGS = [arg for key, value in TINY.items() for arg in ("--set", f"{key}={value}")]
 
 
-def init_tiny(folder, *extra):
+def init_tiny(folder, strategies="q,sim", seeds="0,1"):
     """A study of the Hopper: the machinery is the same for every robot, and a planar robot's
     members need no parts exported (2 s a design of Daisy's) on the CPUs Ray shares out."""
     result = run_cli(
-        "study", "init", str(folder), "--robot", "hopper", "--strategies", "q,sim", "--seeds", "0,1",
-        "--preset", "quick", "--designs", "2", *SETTINGS, *extra,
+        "study", "init", str(folder), "--robot", "hopper", "--strategies", strategies, "--seeds", seeds,
+        "--preset", "quick", "--designs", "2", *SETTINGS,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     return open_study(folder)
@@ -82,7 +82,7 @@ def kill_when_a_member_is_half_way(study):
     assert started, "no member stored an episode in time"
     os.killpg(run.pid, signal.SIGKILL)
     run.wait()
-    time.sleep(2)
+    time.sleep(2)  # Ray's workers die with their raylet, a moment after the group
     kept = {}
     for member in study.members:
         with Project(member.path) as project:
@@ -100,9 +100,11 @@ def make_q_seed1_fail(study):
     )
 
 
-@pytest.mark.slow  # local Ray starts twice and four tiny co-adaptations on two CPUs, one run killed
+@pytest.mark.slow  # local Ray starts twice and three tiny co-adaptations on two CPUs, one run killed
 def test_a_tiny_study_survives_a_kill_and_names_a_failed_member(tmp_path):
-    study = init_tiny(tmp_path / "study")
+    # one strategy: the kill, the resume and the failed member are the runner's, whatever each
+    # member's strategy (both strategies' members run in the report's test below)
+    study = init_tiny(tmp_path / "study", strategies="q", seeds="0,1,2")
     make_q_seed1_fail(study)
     kept = kill_when_a_member_is_half_way(study)
     assert any(ids and len(ids) < 6 for ids in kept.values())  # somebody really was cut off
@@ -111,7 +113,7 @@ def test_a_tiny_study_survives_a_kill_and_names_a_failed_member(tmp_path):
     result = run_cli("study", "run", str(study.root), timeout=900)  # continues where each stands
     assert result.returncode == 1, result.stderr
     assert "error: q-seed1: the population critic is untrained" in result.stderr
-    assert "3 of 4 members done, 1 failed" in result.stdout
+    assert "2 of 3 members done, 1 failed" in result.stdout
     assert ray_heads() <= heads  # the local Ray it started is gone with it
     for member in study.members:
         with Project(member.path) as project:
@@ -122,7 +124,7 @@ def test_a_tiny_study_survives_a_kill_and_names_a_failed_member(tmp_path):
 
     status = json.loads(run_cli("study", "status", str(study.root), "--json").stdout)
     states = {m["member"]: m["state"] for m in status["members"]}
-    assert states == {"q-seed0": "done", "q-seed1": "failed", "sim-seed0": "done", "sim-seed1": "done"}
+    assert states == {"q-seed0": "done", "q-seed1": "failed", "q-seed2": "done"}
 
 
 def test_the_study_report_is_what_its_members_stored(tmp_path):
