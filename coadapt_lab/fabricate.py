@@ -215,8 +215,8 @@ def _fits(mesh: trimesh.Trimesh, bed: tuple[float, float, float]) -> bool:
 
 # geometry --------------------------------------------------------------------------------------
 # A segment is built as a tree of solids in manifold3d (trimesh's own boolean engine) and made a
-# mesh once at the end: converting every intermediate to a trimesh and back took half of a
-# design's export (1 s of 2, measured).
+# mesh once at the end: converting every intermediate to a trimesh and back took a quarter of a
+# design's export (2.0 s -> 1.5 s, measured).
 def as_solid(mesh: trimesh.Trimesh) -> Manifold:
     """A closed mesh as a manifold3d solid (for booleans and volumes)."""
     return Manifold(
