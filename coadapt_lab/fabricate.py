@@ -215,8 +215,9 @@ def _fits(mesh: trimesh.Trimesh, bed: tuple[float, float, float]) -> bool:
 
 # geometry --------------------------------------------------------------------------------------
 # A segment is built as a tree of solids in manifold3d (trimesh's own boolean engine) and made a
-# mesh once at the end: converting every intermediate to a trimesh and back took a quarter of a
-# design's export (2.0 s -> 1.5 s, measured).
+# mesh once at the end, not converted to a trimesh and back at every step (bench/export_parts.py,
+# same run: tube mode 1.71 -> 1.45 s on the stock design, 1.89 -> 1.57 s on a random one; solid
+# mode unchanged at 1.2-1.4 s).
 def as_solid(mesh: trimesh.Trimesh) -> Manifold:
     """A closed mesh as a manifold3d solid (for booleans and volumes)."""
     return Manifold(
