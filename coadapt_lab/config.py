@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Any
 
 from coadapt_lab.errors import ConfigError
-from coadapt_lab.learn.input_scaling import SCALINGS
 from coadapt_lab.robot_description import robot_description
 from coadapt_lab.tasks import Task, WalkForward
 
@@ -51,6 +50,9 @@ class SACConfig:
     # joint's position over its range to [-1, 1], its speed x 0.1: the paper's code). Stored
     # episodes keep rad and rad/s either way
     observation_scaling: str = "none"
+
+
+OBSERVATION_SCALINGS = ("none", "joint-ranges")  # sac.observation_scaling's choices
 
 
 @dataclass(frozen=True)
@@ -408,8 +410,8 @@ def _check_values(config: Config, path: Path, text: str) -> None:
         fail("sac", "matmul_precision", "auto, float32 or bfloat16")
     if config.sac.compile not in ("auto", "on", "off"):
         fail("sac", "compile", "auto, on or off")
-    if config.sac.observation_scaling not in SCALINGS:
-        fail("sac", "observation_scaling", " or ".join(SCALINGS))
+    if config.sac.observation_scaling not in OBSERVATION_SCALINGS:
+        fail("sac", "observation_scaling", " or ".join(OBSERVATION_SCALINGS))
     for f in fields(SACConfig):
         if f.type in ("int", "float") and getattr(config.sac, f.name) <= 0:
             fail("sac", f.name, "a positive number")

@@ -1,10 +1,14 @@
+import json
 import os
+import select
 import shutil
+import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import TextIO
 
 import pytest
 import torch
@@ -87,7 +91,7 @@ def run_python(
 
 
 class _Zygote:
-    """This test process's fork server (tests/cli_zygote.py), started at its first CLI call."""
+    """This test process's fork server (tests/cli_zygote.py), started with the session."""
 
     def __init__(self) -> None:
         self.process = subprocess.Popen(
@@ -107,12 +111,9 @@ class _Zygote:
             assert threads == 1, f"the CLI fork server runs {threads} threads: a fork would copy one"
             self._ready = True
 
-    def _message(self, timeout: float | None = None) -> dict:
-        """The server's next message; an exit it reports is noted on the way."""
-        import json
-        import select
-
-        deadline = None if timeout is None else time.monotonic() + timeout
+    def _message(self, deadline: float | None = None) -> dict:
+        """The server's next message (TimeoutError past the monotonic `deadline`); an exit it
+        reports is noted on the way."""
         while b"\n" not in self._pending:
             left = None if deadline is None else max(0.0, deadline - time.monotonic())
             if not select.select([self.process.stdout], [], [], left)[0]:
@@ -127,8 +128,6 @@ class _Zygote:
         return message
 
     def start(self, code: str, args: list[str], cwd: Path, env: dict, out: Path, err: Path) -> int:
-        import json
-
         self._wait_ready()
         request = {"code": code, "args": args, "cwd": str(cwd), "env": env, "out": str(out), "err": str(err)}
         self.process.stdin.write((json.dumps(request) + "\n").encode())
@@ -140,15 +139,12 @@ class _Zygote:
         """The child's return code once it ends; TimeoutError if it runs past `timeout`."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while pid not in self.exits:
-            self._message(None if deadline is None else max(0.0, deadline - time.monotonic()))
+            self._message(deadline)
         return self.exits.pop(pid)
 
     def run(
         self, code: str, args: list[str], cwd: Path, env: dict, timeout: float
     ) -> subprocess.CompletedProcess:
-        import signal
-        import tempfile
-
         command = [sys.executable, "-c", code, *args]
         with tempfile.TemporaryDirectory() as folder:
             out, err = Path(folder, "stdout"), Path(folder, "stderr")
@@ -164,8 +160,6 @@ class _Zygote:
             return subprocess.CompletedProcess(command, returncode, out.read_text(), err.read_text())
 
     def spawn(self, code: str, args: list[str], cwd: Path, env: dict) -> "ForkedProcess":
-        import tempfile
-
         folder = Path(tempfile.mkdtemp())
         fifo = folder / "stderr"
         os.mkfifo(fifo)
@@ -179,7 +173,7 @@ class ForkedProcess:
     """A spawned CLI process as the tests use subprocess.Popen: pid, stderr, send_signal, wait,
     communicate, returncode."""
 
-    def __init__(self, server: _Zygote, pid: int, stderr: Any, folder: Path) -> None:
+    def __init__(self, server: _Zygote, pid: int, stderr: TextIO, folder: Path) -> None:
         self.server, self.pid, self.stderr, self._folder = server, pid, stderr, folder
         self.returncode: int | None = None
 

@@ -82,5 +82,7 @@ def test_the_exported_policy_scales_the_observation_as_the_agent_does(project):
 
 def test_an_unknown_scaling_is_one_line(project):
     text = (project.root / "coadapt.toml").read_text()
-    (project.root / "coadapt.toml").write_text(text.replace('observation_scaling = "none"', 'observation_scaling = "unit"'))
+    (project.root / "coadapt.toml").write_text(
+        text.replace('observation_scaling = "none"', 'observation_scaling = "unit"')
+    )
     assert_user_error(run_cli("status", "-p", str(project.root)), "sac.observation_scaling", "joint-ranges")

@@ -17,7 +17,6 @@ import numpy as np
 if TYPE_CHECKING:
     from coadapt_lab.robot import RobotModel
 
-SCALINGS = ("none", "joint-ranges")
 JOINT_SPEED_SCALE = 0.1  # the paper's code's joint speed factor
 
 
@@ -33,12 +32,11 @@ class InputScaling:
 
 
 def input_scaling(kind: str, model: RobotModel) -> InputScaling | None:
-    """The scaling `kind` names for this robot's observation (None: the observation as it is).
-    The joint ranges are the original design's: the networks serve every design."""
+    """The scaling `kind` (one of config.OBSERVATION_SCALINGS, checked when the configuration is
+    read) names for this robot's observation (None: the observation as it is). The joint ranges
+    are the original design's: the networks serve every design."""
     if kind == "none":
         return None
-    if kind != "joint-ranges":
-        raise ValueError(f"unknown observation scaling {kind!r}")
     n_joints, n_obs = model.n_joints, len(model.observation_names)
     lower, upper = model.lower_limits, model.upper_limits
     offset, scale = np.zeros(n_obs), np.ones(n_obs)
