@@ -82,12 +82,24 @@ def kill_when_a_member_is_half_way(study):
     assert started, "no member stored an episode in time"
     os.killpg(run.pid, signal.SIGKILL)
     run.wait()
-    time.sleep(2)  # Ray's workers die with their raylet, a moment after the group
+    wait_until_no_member_is_locked(study)
     kept = {}
     for member in study.members:
         with Project(member.path) as project:
             kept[member.name] = [e.id for e in project.store.episode_summaries()]
     return kept
+
+
+def wait_until_no_member_is_locked(study, timeout=60.0):
+    """Ray's workers die with their raylet, a moment after the driver's group: seconds on a busy
+    CI machine. Until then a worker still holds its member's lock (and `study run` rightly
+    refuses to start beside it)."""
+    deadline = time.monotonic() + timeout
+    for member in study.members:
+        with Project(member.path) as project:
+            while project.locked_by():
+                assert time.monotonic() < deadline, f"a killed run's Ray worker still holds {member.name}"
+                time.sleep(0.2)
 
 
 def make_q_seed1_fail(study):
