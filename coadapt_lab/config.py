@@ -108,6 +108,9 @@ class SimConfig:
     # lateral friction of the floor and of every link; PyBullet's contact takes their product
     floor_friction: float = 1.0  # rubber feet on a floor: 1.0 x 1.0
     link_friction: float = 1.0
+    # how much of a contact's penetration the solver corrects per step (PyBullet's default 0.08;
+    # PyBullet's locomotion scenes, which the paper's planar tasks ran in, set 0.9)
+    contact_erp: float = 0.08
     episode_steps: int = 200  # control steps
     # Fixed-length episodes by default, as in the paper: a termination without a cost spares the
     # turn penalty of the remaining steps, and SAC learns to dive onto the chassis (docs/task.md)
@@ -464,6 +467,7 @@ RANGES = (
     ("sim", "solver_iterations", 1, 1000),
     ("sim", "floor_friction", 0.0, 10.0),
     ("sim", "link_friction", 0.0, 10.0),
+    ("sim", "contact_erp", 0.0, 1.0),
     ("sim", "start_joint_noise", 0.0, math.pi),
     ("sim", "start_drop_height", 0.0, 1.0),
     ("sim", "start_yaw_noise", 0.0, math.pi),

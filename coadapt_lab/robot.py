@@ -179,6 +179,25 @@ def _capsule(part: PartSpec, length: float) -> tuple[list[Shape], list[tuple[flo
     return shapes, masses
 
 
+MJCF_FROMTO_MARGIN = 0.04  # m: Bullet's collision margin, which PyBullet's loader adds to a fromto capsule
+
+
+def mjcf_loader_inertial(
+    mass: float, boxes: list[tuple[np.ndarray, np.ndarray]], rotation: np.ndarray, com: np.ndarray
+) -> Inertial:
+    """A link's inertial as PyBullet's MJCF loader makes it, on which the paper's planar bodies
+    ran (its code loads them with loadMJCF, as pybullet_envs does): the mass at `com` (the link's
+    frame, or the centre of a capsule the MJCF gives by its end points), not at its shapes'
+    centre, and the inertia of a solid box filling the axis-aligned bounding box of its shapes'
+    bounding boxes, in the axes of the MJCF body (here `rotation` from the link's frame, at the
+    zero pose). `boxes` are (centre, half extents) in those axes. Measured on PyBullet 3.2.7's
+    loadMJCF; tests/test_planar_robots.py holds it to PyBullet."""
+    low = np.min([centre - half for centre, half in boxes], axis=0)
+    high = np.max([centre + half for centre, half in boxes], axis=0)
+    in_body_axes = _box_inertia(mass, *(high - low))
+    return Inertial(mass, tuple(float(v) for v in com), rotation.T @ in_body_axes @ rotation)
+
+
 def _frozen(values: object) -> np.ndarray:
     """A float array nobody can write into."""
     array = np.array(values, dtype=float)
@@ -197,6 +216,7 @@ class RobotModel:
         # links' lengths, and capsule parts' (LINK.PART) that a design parameter sets
         self.lengths = {e: v for (e, attribute), v in settings.items() if attribute == "length"}
         offsets = {e: v for (e, attribute), v in settings.items() if attribute == "offset"}
+        self._root_rotations = self._rotations_in_root()
         self.links = [self._link(spec) for spec in self.description.links]
         self.joints = [
             Joint(
@@ -250,17 +270,40 @@ class RobotModel:
                     found[frame] = (spec.name, self._part_origin(spec.name, part), part.size[0])
         return found
 
+    def _rotations_in_root(self) -> dict[str, np.ndarray]:
+        """Each link's frame in the root's at the zero pose: the joints' origin turns down the tree."""
+        joint_to = {spec.child: spec for spec in self.description.joints}
+
+        def rotation(link: str) -> np.ndarray:
+            if link not in joint_to:
+                return np.eye(3)
+            spec = joint_to[link]
+            return rotation(spec.parent) @ rpy_matrix((0.0, spec.pitch, spec.yaw))
+
+        return {spec.name: rotation(spec.name) for spec in self.description.links}
+
     def _link(self, spec: LinkSpec) -> Link:
         length = self.lengths.get(spec.name, 0.0)
         segment_scale = self._segment_scale(spec, length)
         shapes: list[Shape] = []
         masses: list[tuple[float, np.ndarray, np.ndarray]] = []
+        to_root = self._root_rotations[spec.name]
+        bounding_boxes = []  # (centre, half extents) of each capsule, in the root's axes
+        mjcf_com: np.ndarray | None = None  # the link's mass, in its frame (mjcf_loader_inertial)
         for part in spec.parts:
             if part.shape == "capsule":
                 own = part.length or self.lengths.get(f"{spec.name}.{part.name}", length)
                 capsule_shapes, capsule_masses = _capsule(part, own)
                 shapes += capsule_shapes if part.visible or part.collides else []
                 masses += capsule_masses
+                axes = rpy_matrix(part.rpy)  # the capsule's, in the link frame: its x is the axis
+                centre = np.asarray(part.origin) + 0.5 * own * axes[:, 0]
+                radius = part.size[0]
+                half = np.abs(to_root @ axes) @ np.array([0.5 * own + radius, radius, radius])
+                if part.mjcf_fromto:
+                    half = half + MJCF_FROMTO_MARGIN
+                    mjcf_com = centre if mjcf_com is None else mjcf_com  # the first such capsule's
+                bounding_boxes.append((to_root @ centre, half))
                 continue
             origin = self._part_origin(spec.name, part)
             mass = _part_mass(part, length) * segment_scale.get(id(part), 1.0)
@@ -269,6 +312,11 @@ class RobotModel:
                 size = (part.size[0], length) if part.shape == "tube" else part.size
                 kind = "cylinder" if part.shape == "tube" else part.shape
                 shapes.append(Shape(kind, origin, size, part.rpy, collides=part.collides))
+        if self.description.inertials == "mjcf-loader":  # capsules only (robot_description)
+            mass = sum(m for m, _, _ in masses)
+            com = np.zeros(3) if mjcf_com is None else mjcf_com
+            inertial = mjcf_loader_inertial(mass, bounding_boxes, to_root, com)
+            return Link(spec.name, tuple(shapes), inertial, length)
         return Link(spec.name, tuple(shapes), combine(masses), length=length)
 
     # queries -----------------------------------------------------------------------------

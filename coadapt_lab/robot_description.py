@@ -29,7 +29,10 @@ BASE_OBSERVABLES = {
     "forward_speed": "m/s", "vertical_speed": "m/s", "pitch_rate": "rad/s",
 }  # fmt: skip
 DESIGN_ATTRIBUTES = {"length": "links", "offset": "joints"}  # what a design parameter can set
-BASES = ("floating", "planar")  # planar: the root moves in the x-z plane only (x, z and pitch)
+BASES = ("floating", "planar")
+# how a link's mass is spread: "solid", each part's own; "mjcf-loader", as PyBullet's MJCF loader
+# spreads the paper's bodies (robot.py, mjcf_loader_inertial)
+INERTIALS = ("solid", "mjcf-loader")  # planar: the root moves in the x-z plane only (x, z and pitch)
 UNITS = ("m", "rad", "×")  # × : a factor of a nominal length (the paper's planar tasks)
 
 
@@ -66,6 +69,9 @@ class PartSpec:
     # m, a capsule's length from its origin along its x; None: the segment's length (or what a
     # design parameter sets as LINK.PART.length)
     length: float | None = None
+    # a capsule the MJCF declares by its end points (fromto), which PyBullet's loader spreads its
+    # own way where the inertials are "mjcf-loader"'s (robot.py, mjcf_loader_inertial)
+    mjcf_fromto: bool = False
 
 
 @dataclass(frozen=True)
@@ -148,6 +154,7 @@ class RobotDescription:
     environment: str  # its Gymnasium environment: coadapt/<this>
     root: str  # the base link
     base: str  # floating | planar
+    inertials: str  # solid | mjcf-loader (INERTIALS)
     path: Path
     actuators: dict[str, Actuator]
     links: tuple[LinkSpec, ...]
@@ -350,6 +357,9 @@ class _Parser:
         base = head.get("base", "floating")
         if base not in BASES:
             raise head.fail("base", " or ".join(BASES))
+        inertials = head.get("inertials", "solid")
+        if inertials not in INERTIALS:
+            raise head.fail("inertials", " or ".join(INERTIALS))
         description = RobotDescription(
             name=head.text_value("name"),
             description=str(head.get("description", "")),
@@ -357,6 +367,7 @@ class _Parser:
             environment=head.text_value("environment", f"{head.get('name', self.robot)}-v0"),
             root=head.text_value("root"),
             base=base,
+            inertials=inertials,
             path=self.path,
             actuators=self.actuators,
             links=tuple(links),
@@ -370,6 +381,14 @@ class _Parser:
         )
         self._check_tree(description)
         self._check_parameters(description)
+        if inertials == "mjcf-loader":
+            for link in description.links:
+                for part in link.parts:
+                    if part.shape != "capsule":
+                        raise ConfigError(
+                            f"{self.path}: link {link.name} has a {part.shape} part: robot.inertials = "
+                            '"mjcf-loader" spreads capsules only (an MJCF body of capsules, as the paper\'s)'
+                        )
         controls = {joint.actuator.control for joint in description.joints}
         if len(controls) > 1:
             raise ConfigError(
@@ -502,6 +521,7 @@ class _Parser:
         return PartSpec(
             shape, size, mass, density, origin, at, rpy,
             p.flag("visible", True), p.flag("collides", True), p.get("name", None), actuator, length,
+            p.flag("mjcf_fromto", False),
         )  # fmt: skip
 
     def _link(self, table: dict[str, Any], limb: str | None, mirrored: bool, group: str | None) -> LinkSpec:

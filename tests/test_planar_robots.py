@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
+from xml.etree import ElementTree
 
 import gymnasium as gym
 import numpy as np
@@ -75,28 +77,89 @@ def test_the_description_has_the_papers_dimensions_and_design(robot):
     assert not make_config(robot, 0, "paper").sac.auto_alpha  # the paper's fixed alpha 0.01
 
 
-@pytest.mark.parametrize("robot", ("half-cheetah", "walker"))
-def test_the_torso_weighs_what_pybullets_own_mjcf_model_gives_it(robot):
-    model = RobotModel(DesignSpace.for_robot(robot).original(), robot)
+def _links_in_pybullet(path: str) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
+    """link -> (mass, principal inertia, centre of mass at the zero pose relative to the torso's)
+    of the body in an MJCF (.xml) or URDF file, as PyBullet loads it."""
     with silenced():
         client = pybullet.connect(pybullet.DIRECT)
     try:
-        (body,) = pybullet.loadMJCF(
-            f"{pybullet_data.getDataPath()}/mjcf/{MJCF[robot]}", physicsClientId=client
-        )
-        masses = {
-            pybullet.getJointInfo(body, j, physicsClientId=client)[12].decode(): pybullet.getDynamicsInfo(
-                body, j, physicsClientId=client
-            )[0]
-            for j in range(pybullet.getNumJoints(body, physicsClientId=client))
-        }
+        if path.endswith(".xml"):
+            (body,) = pybullet.loadMJCF(path, physicsClientId=client)
+        else:
+            flags = pybullet.URDF_USE_INERTIA_FROM_FILE
+            body = pybullet.loadURDF(path, flags=flags, useFixedBase=True, physicsClientId=client)
+        n = pybullet.getNumJoints(body, physicsClientId=client)
+        for j in range(n):
+            pybullet.resetJointState(body, j, 0.0, physicsClientId=client)
+        links = {}
+        for j in range(n):
+            mass, _, principal = pybullet.getDynamicsInfo(body, j, physicsClientId=client)[:3]
+            if mass > 1e-3:  # not a planar carriage or a joint's dummy link
+                name = pybullet.getJointInfo(body, j, physicsClientId=client)[12].decode()
+                com = pybullet.getLinkState(body, j, physicsClientId=client)[0]
+                links[name] = (mass, np.sort(principal), np.array(com))
+        torso = links["torso"][2]
+        return {name: (mass, principal, com - torso) for name, (mass, principal, com) in links.items()}
     finally:
         pybullet.disconnect(client)
-    assert model.link("torso").inertial.mass == pytest.approx(masses["torso"], rel=1e-4)
+
+
+def _scaled_mjcf(path: str, name: str, factor: float, folder: Path) -> str:
+    """A copy of an MJCF file with body `name`'s segment scaled by `factor`, as the paper's code
+    scales it: its capsule's half-length and position, and where its child body starts."""
+
+    def scaled(vector: str) -> str:
+        return " ".join(str(float(v) * factor) for v in vector.split())
+
+    tree = ElementTree.parse(path)
+    body = next(b for b in tree.iter("body") if b.get("name") == name)
+    geom = body.find("geom")
+    radius, half_length = geom.get("size").split()
+    geom.set("size", f"{radius} {float(half_length) * factor}")
+    geom.set("pos", scaled(geom.get("pos")))
+    for child in body.findall("body"):
+        child.set("pos", scaled(child.get("pos")))
+    out = folder / Path(path).name
+    tree.write(out)
+    return str(out)
+
+
+@pytest.mark.parametrize("robot", ("half-cheetah", "walker"))
+def test_every_link_is_spread_as_pybullets_own_mjcf_loader_spreads_it(robot, tmp_path):
+    """PyBullet's environments (and the paper's code) load these bodies with loadMJCF, which puts
+    each link's mass at its joint with a box's inertia over its shapes' bounds (robot.py,
+    mjcf_loader_inertial): ours match it link by link, on the original design and with a
+    segment scaled (the Half-Cheetah's MJCF geoms are the paper's; PyBullet's file gives the
+    feet other masses, so the inertia is compared per kilogram)."""
+    space = DesignSpace.for_robot(robot)
+    mjcf = f"{pybullet_data.getDataPath()}/mjcf/{MJCF[robot]}"
+    cases = [(space.original(), mjcf)]
+    if robot == "half-cheetah":  # the Walker's MJCF is in world coordinates: the original only
+        scaled = space.from_mapping({"bthigh": 1.5}, base=space.original())
+        cases.append((scaled, _scaled_mjcf(mjcf, "bthigh", 1.5, tmp_path)))
+    for design, path in cases:
+        model = RobotModel(design, robot)
+        theirs = _links_in_pybullet(path)
+        ours = _links_in_pybullet(str(urdf_path(model)))
+        assert set(ours) == set(theirs)
+        for name, (mass, principal, com) in ours.items():
+            their_mass, their_principal, their_com = theirs[name]
+            np.testing.assert_allclose(
+                principal / mass, their_principal / their_mass, rtol=2e-3, err_msg=name
+            )
+            # the Half-Cheetah's joints sit up to 3 cm from the MJCF's (robot.toml), 4 cm with a
+            # segment at 1.5x; a mass at its capsule's centre, not its joint, is 7-22 cm off
+            atol = 0.05 if robot == "half-cheetah" else 1e-3
+            np.testing.assert_allclose(com, their_com, atol=atol, err_msg=name)
+    model = RobotModel(space.original(), robot)
+    assert model.link("torso").inertial.mass == pytest.approx(theirs["torso"][0], rel=1e-4)
     if robot == "half-cheetah":  # the paper's own half_cheetah.xml, loaded by PyBullet (issue 33)
         assert model.total_mass == pytest.approx(21.2, abs=0.05)
         assert model.link("bfoot").inertial.mass == pytest.approx(1.66, abs=0.005)
         assert model.link("ffoot").inertial.mass == pytest.approx(1.34, abs=0.005)
+    else:
+        for link in model.links:
+            assert link.inertial.mass == pytest.approx(theirs[link.name][0], rel=1e-4)
 
 
 @pytest.mark.parametrize("robot", ROBOTS)

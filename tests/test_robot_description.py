@@ -144,6 +144,12 @@ def cited_line(tmp_path, message):
         ("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 2.0]", ["joints.axis", "unit vector"]),
         ('root = "body"', 'root = "torso"', ["robot.root", "a link name"]),
         ("low = 0.1", "low = 0.4", ["design.low", "less than high"]),
+        ('root = "body"', 'inertials = "mujoco"\nroot = "body"', ["robot.inertials", "mjcf-loader"]),
+        (
+            'root = "body"',
+            'inertials = "mjcf-loader"\nroot = "body"',
+            ["link body has a box part", "capsules only"],
+        ),
         (
             "mass = 0.2\npeak_torque",
             'control = "velocity"\nmass = 0.2\npeak_torque',

@@ -103,6 +103,7 @@ class PyBulletSimAdapter:
         p.resetSimulation()
         p.setGravity(0, 0, -GRAVITY)
         p.setPhysicsEngineParameter(numSolverIterations=self.config.solver_iterations, enableConeFriction=0)
+        p.setDefaultContactERP(self.config.contact_erp)
         plane_shape = p.createCollisionShape(pybullet.GEOM_PLANE)
         self._plane = p.createMultiBody(0, plane_shape)
         p.changeDynamics(self._plane, -1, lateralFriction=self.config.floor_friction)
