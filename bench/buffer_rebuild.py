@@ -22,8 +22,8 @@ STEPS = 200
 
 
 def build(root: Path, n_transitions: int) -> None:
-    from coadapt_lab.episodes import Episode
-    from coadapt_lab.project import init_project, start_design
+    from coadapt_lab.episodes.episode import Episode
+    from coadapt_lab.project.directory import init_project, start_design
 
     project = init_project(root, "daisy", 0, "paper")
     rng = np.random.default_rng(0)
@@ -40,7 +40,7 @@ def build(root: Path, n_transitions: int) -> None:
 
 def measure(root: Path) -> None:
     from coadapt_lab.learn.learner import Learner
-    from coadapt_lab.project import open_project
+    from coadapt_lab.project.directory import open_project
 
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     started = time.perf_counter()

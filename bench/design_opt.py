@@ -19,12 +19,12 @@ import time
 import numpy as np
 import torch
 
-from coadapt_lab.config import SACConfig
-from coadapt_lab.designs import DesignSpace
 from coadapt_lab.learn.sac import SAC, compute_dtype
+from coadapt_lab.project.config import SACConfig
 from coadapt_lab.propose.objective import QObjective
 from coadapt_lab.propose.pso import PSOSettings, pso_maximise
-from coadapt_lab.support import SupportOracle
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.support import SupportOracle
 
 
 def score_one_design(sac: SAC, states: np.ndarray, scaled_design: np.ndarray) -> float:
@@ -47,9 +47,7 @@ def constrained_search(objective: QObjective, space: DesignSpace, settings: PSOS
         return oracle.stands(x)
 
     started = time.perf_counter()
-    result = pso_maximise(
-        objective, space.low, space.high, settings, np.random.default_rng(1), None, stands
-    )
+    result = pso_maximise(objective, space.low, space.high, settings, np.random.default_rng(1), None, stands)
     constrained = time.perf_counter() - started
     check = oracle(result.best)
     print(

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coadapt_lab.designs import DesignSpace
-from coadapt_lab.fabricate import write_parts
+from coadapt_lab.fabrication.fabricate import write_parts
+from coadapt_lab.robots.designs import DesignSpace
 
 
 def main() -> None:

@@ -14,9 +14,9 @@ import time
 import numpy as np
 
 from coadapt_lab.adapters.hebi_daisy import HebiDaisyImitation
-from coadapt_lab.config import SACConfig, ScheduleConfig, SimConfig
-from coadapt_lab.designs import DesignSpace
 from coadapt_lab.learn.agent import CoadaptationAgent
+from coadapt_lab.project.config import SACConfig, ScheduleConfig, SimConfig
+from coadapt_lab.robots.designs import DesignSpace
 
 
 def main() -> None:

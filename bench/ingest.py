@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from coadapt_lab.episode_file import EpisodeLayout, write_episode_file
-from coadapt_lab.episodes import Episode
-from coadapt_lab.ingest import episode_layout, import_files
+from coadapt_lab.episodes.episode import Episode
+from coadapt_lab.episodes.episode_file import EpisodeLayout, write_episode_file
 from coadapt_lab.learn.learner import Learner
-from coadapt_lab.project import init_project, start_design
+from coadapt_lab.project.directory import init_project, start_design
+from coadapt_lab.trials.ingest import episode_layout, import_files
 
 
 def episode(rng: np.random.Generator, layout: EpisodeLayout, n_steps: int = 1000) -> Episode:

@@ -22,9 +22,9 @@ import numpy as np
 import torch
 from learning import VERDICT_FAILED
 
-from coadapt_lab.config import SACConfig
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.sac import SAC
+from coadapt_lab.project.config import SACConfig
 
 TARGET = -400.0  # mean return of the last 5 episodes
 VARIANTS = {

@@ -41,7 +41,7 @@ def parse_setting(text: str) -> tuple[str, Any]:
 def configure(project_root: Path, settings: dict[str, Any]) -> None:
     """Rewrite coadapt.toml with `settings` ({"schedule.eval_every": 1, ...}), checked as a lab's
     own edit would be."""
-    from coadapt_lab.config import parse_config, read_config, to_toml
+    from coadapt_lab.project.config import parse_config, read_config, to_toml
 
     path = project_root / "coadapt.toml"
     config = read_config(path)
@@ -59,9 +59,9 @@ def run_seed(job: dict[str, Any]) -> dict[str, Any]:
 
     torch.set_num_threads(job["threads"])
     from coadapt_lab.adapters.registry import adapter_name_for, open_adapter
-    from coadapt_lab.ingest import run_trials
-    from coadapt_lab.project import Project, init_project, start_design
-    from coadapt_lab.robot import RobotModel
+    from coadapt_lab.project.directory import Project, init_project, start_design
+    from coadapt_lab.robots.model import RobotModel
+    from coadapt_lab.trials.ingest import run_trials
 
     seed, robot = job["seed"], job["robot"]
     project_root = Path(job["root"]) / f"seed{seed}"

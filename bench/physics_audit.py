@@ -14,7 +14,7 @@ Per design, over one random-action episode, watched at every physics step:
 - peak: the highest the root's frame rises (m); the Hopper's may rise at most 0.87 m above where
   the design stands (the stock one stands at 1.13 m: a peak below 2 m).
 - speed: the fastest any joint turned, over its own top speed.
-- gait: the distance of the open-loop gait (coadapt_lab.gaits) in one episode at the physics rate
+- gait: the distance of the open-loop gait (coadapt_lab.robots.gaits) in one episode at the physics rate
   the adapter runs the design at (`hz`), against twice that rate. Target: within 10 %, or within
   0.1 m (on a design the gait hardly moves, a tenth of nothing is noise).
 Exit status 0 when every design meets every target, 3 otherwise.
@@ -32,12 +32,12 @@ from learning import VERDICT_FAILED
 
 from coadapt_lab.adapters.physics_probe import watch_random_actions
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.config import Config, SimConfig, make_config
-from coadapt_lab.designs import Design
-from coadapt_lab.gaits import Gait
+from coadapt_lab.project.config import Config, SimConfig, make_config
 from coadapt_lab.resources import known_robots
-from coadapt_lab.robot import RobotModel
-from coadapt_lab.tasks import Task
+from coadapt_lab.robots.designs import Design
+from coadapt_lab.robots.gaits import Gait
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.tasks import Task
 
 TARGET_CHATTER = 0.02
 TARGET_EXCESS = 1.0  # J per control step

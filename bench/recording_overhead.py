@@ -13,9 +13,9 @@ import time
 from pathlib import Path
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.ingest import run_trials
-from coadapt_lab.project import init_project, start_design
-from coadapt_lab.recording import episode_recorder
+from coadapt_lab.project.directory import init_project, start_design
+from coadapt_lab.review.recording import episode_recorder
+from coadapt_lab.trials.ingest import run_trials
 
 
 def ingest_seconds(root: Path, n_episodes: int, record: bool) -> float:

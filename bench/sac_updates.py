@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from coadapt_lab.config import SACConfig, ScheduleConfig
 from coadapt_lab.files import atomic_write_bytes
 from coadapt_lab.learn.agent import CoadaptationAgent
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.sac import SAC
+from coadapt_lab.project.config import SACConfig, ScheduleConfig
 
 N_OBS, N_DESIGN, N_ACT, BATCH = 43, 9, 18, 256
 N_TRANSITIONS = 50_000

@@ -17,7 +17,7 @@ Targets: Daisy at least 40x real time (800 control steps/s at 20 Hz, issue 3); e
 least 0.85 of bare PyBullet (issue 14).
 
 Then the cost of the physics step each design class gets (a design whose light joints need a
-finer step than the configured one gets a divided one, coadapt_lab.actuators.stable_substeps):
+finer step than the configured one gets a divided one, coadapt_lab.robots.actuators.stable_substeps):
 the original design, every parameter at its lower bound and at its upper bound, each with its
 physics rate and control steps per second under the same random policy.
 """
@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter, pybullet
-from coadapt_lab.config import make_config
+from coadapt_lab.project.config import make_config
 from coadapt_lab.resources import known_robots
 
 Episode = tuple[int, list[list[list[float]]]]  # reset seed; each control step's physics steps' torques

@@ -37,11 +37,11 @@ def demonstration_project(root: Path, n_designs: int = 4) -> tuple[Path, Path]:
     each walked with the scripted tripod gait (a training and an evaluation episode); returns
     (the original design's evaluation recording, proposals.rrd)."""
     from coadapt_lab.adapters.registry import open_adapter
-    from coadapt_lab.gaits import Gait
-    from coadapt_lab.ingest import store_episode
-    from coadapt_lab.project import init_project, start_design
-    from coadapt_lab.recording import record_episode, record_proposals
-    from coadapt_lab.rollout import run_episode
+    from coadapt_lab.adapters.rollout import run_episode
+    from coadapt_lab.project.directory import init_project, start_design
+    from coadapt_lab.review.recording import record_episode, record_proposals
+    from coadapt_lab.robots.gaits import Gait
+    from coadapt_lab.trials.ingest import store_episode
 
     project = init_project(root, robot="daisy", seed=0, preset="quick")
     space = project.design_space

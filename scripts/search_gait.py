@@ -19,8 +19,8 @@ import math
 import numpy as np
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.config import make_config
-from coadapt_lab.robot_description import robot_description
+from coadapt_lab.project.config import make_config
+from coadapt_lab.robots.description import robot_description
 
 STEPS = 300  # 5 s at 60 Hz
 

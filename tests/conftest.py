@@ -13,8 +13,8 @@ from typing import TextIO
 import pytest
 import torch
 
-from coadapt_lab.designs import DesignSpace
-from coadapt_lab.project import init_project
+from coadapt_lab.project.directory import init_project
+from coadapt_lab.robots.designs import DesignSpace
 
 
 def _share_the_cores_between_workers() -> None:
@@ -220,8 +220,8 @@ def configure(project, **settings):
     the reopened project."""
     from dataclasses import replace
 
-    from coadapt_lab.config import read_config, to_toml
-    from coadapt_lab.project import open_project
+    from coadapt_lab.project.config import read_config, to_toml
+    from coadapt_lab.project.directory import open_project
 
     path = project.root / "coadapt.toml"
     config = read_config(path)

@@ -4,9 +4,9 @@ torque-speed line, and targets that move no faster than the joint can."""
 import numpy as np
 import pytest
 
-from coadapt_lab.actuators import Actuators
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.robot import RobotModel
+from coadapt_lab.robots.actuators import Actuators
+from coadapt_lab.robots.model import RobotModel
 
 
 def _at_rest(n: int) -> list[tuple[float, float]]:

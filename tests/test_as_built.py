@@ -10,9 +10,9 @@ import pytest
 from conftest import assert_user_error, run_cli
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.as_built import updated_record
-from coadapt_lab.project import open_project, start_design
-from coadapt_lab.robot import RobotModel, _part_mass
+from coadapt_lab.fabrication.as_built import updated_record
+from coadapt_lab.project.directory import open_project, start_design
+from coadapt_lab.robots.model import RobotModel, _part_mass
 
 
 @pytest.fixture

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import assert_user_error, run_cli
 
-from coadapt_lab.episodes import Episode
+from coadapt_lab.episodes.episode import Episode
 
 
 def snapshot(root: Path) -> dict[str, str]:
@@ -112,7 +112,7 @@ def test_a_locked_project_refuses_a_writer(tmp_path):
         [
             sys.executable,
             "-c",
-            "import sys, time; from coadapt_lab.project import open_project\n"
+            "import sys, time; from coadapt_lab.project.directory import open_project\n"
             "p = open_project(sys.argv[1])\n"
             "with p.lock():\n    print('locked', flush=True); time.sleep(30)",
             str(tmp_path / "lab"),
@@ -132,8 +132,8 @@ def test_a_locked_project_refuses_a_writer(tmp_path):
 def test_train_catches_up_on_stored_episodes(tmp_path):
     import numpy as np
 
-    from coadapt_lab.episodes import Episode
-    from coadapt_lab.project import open_project, start_design
+    from coadapt_lab.episodes.episode import Episode
+    from coadapt_lab.project.directory import open_project, start_design
 
     run_cli("init", str(tmp_path / "lab"), "--preset", "quick")
     config = tmp_path / "lab" / "coadapt.toml"
@@ -156,7 +156,7 @@ def test_train_catches_up_on_stored_episodes(tmp_path):
     result = run_cli("train", "--updates", "3", "--json", "-p", str(tmp_path / "lab"))
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    from coadapt_lab.config import make_config
+    from coadapt_lab.project.config import make_config
 
     schedule = make_config("daisy", 0, "quick").schedule
     trained = 4 - schedule.population_policy_episodes  # the population policy's only collect data
@@ -192,7 +192,7 @@ def _evaluation(forward, height, steps=200):
 
 
 def test_status_names_the_best_evaluation_with_its_distance_and_marks_a_design_that_fell(tmp_path):
-    from coadapt_lab.project import init_project, start_design
+    from coadapt_lab.project.directory import init_project, start_design
 
     with init_project(tmp_path / "lab", robot="daisy", seed=0, preset="quick") as project:
         diver = start_design(project, project.design_space.original().as_dict(), "initial")

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import torch
 
-from coadapt_lab.config import SACConfig
 from coadapt_lab.learn import compiled
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.sac import SAC
+from coadapt_lab.project.config import SACConfig
 
 N_OBS, N_ACT = 6, 3
 SMALL = SACConfig(n_hidden_layers=2, hidden_size=64, batch_size=64, compile="off")

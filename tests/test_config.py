@@ -2,8 +2,8 @@ from pathlib import Path
 
 import pytest
 
-from coadapt_lab.config import make_config, parse_config, to_toml
 from coadapt_lab.errors import ConfigError
+from coadapt_lab.project.config import make_config, parse_config, to_toml
 
 PATH = Path("coadapt.toml")
 
@@ -100,7 +100,7 @@ def test_a_scalar_where_a_table_belongs_is_one_line(section):
 
 
 def test_an_empty_or_non_utf8_config_is_refused(tmp_path):
-    from coadapt_lab.config import read_config
+    from coadapt_lab.project.config import read_config
 
     with pytest.raises(ConfigError, match="empty"):
         parse_config("", PATH)
@@ -133,7 +133,7 @@ def test_every_key_takes_hostile_values_as_a_valid_setting_or_one_line_naming_it
     import math
     import re
 
-    from coadapt_lab.config import ConfigError as Refused
+    from coadapt_lab.project.config import ConfigError as Refused
 
     text = to_toml(make_config("daisy", 0, "paper"))
     keys = re.findall(r"^(\w+) = ", text, flags=re.MULTILINE)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.designs import DesignSpace
-from coadapt_lab.robot import RobotModel, quat_to_matrix, rpy_matrix
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.model import RobotModel, quat_to_matrix, rpy_matrix
 
 SPACE = DesignSpace.for_robot("daisy")
 BASE = slice(36, 43)  # vx vy vz roll pitch yaw height

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.designs import DesignSpace
-from coadapt_lab.gaits import Gait
-from coadapt_lab.robot import RobotModel
-from coadapt_lab.urdf import urdf_text
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.gaits import Gait
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.urdf import urdf_text
 
 FINGERPRINT = Path(__file__).parent / "data" / "daisy_fingerprint.json"
 SPACE = DesignSpace.for_robot("daisy")

@@ -9,11 +9,11 @@ from coadapt_lab.adapters.checker import check_adapter
 from coadapt_lab.adapters.physics_probe import watch_random_actions
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.adapters.registry import available_adapters, load_adapter
-from coadapt_lab.config import SimConfig, make_config
-from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import AdapterError, InvalidDesign
-from coadapt_lab.gaits import Gait
-from coadapt_lab.tasks import heading
+from coadapt_lab.project.config import SimConfig, make_config
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.gaits import Gait
+from coadapt_lab.robots.tasks import heading
 
 SPACE = DesignSpace.for_robot("daisy")
 STAND_MIN_HEIGHT = 0.2  # m: the stock design stands with its chassis centre above this
@@ -160,7 +160,7 @@ def test_the_sim_passes_the_adapter_conformance_check():
 
 
 def test_the_gymnasium_environment_passes_check_env():
-    import coadapt_lab.sim  # noqa: F401  (registers the id)
+    import coadapt_lab.adapters.gymnasium_env  # noqa: F401  (registers the id)
 
     env = gym.make("coadapt/DaisyHexapod-v0", design={"front_upper": 0.3})
     check_env(env.unwrapped, skip_render_check=True)

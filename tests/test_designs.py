@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import InvalidDesign
+from coadapt_lab.robots.designs import DesignSpace
 
 SPACE = DesignSpace.for_robot("daisy")
 

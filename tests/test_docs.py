@@ -3,14 +3,14 @@
 from pathlib import Path
 
 from coadapt_lab.cli import app
-from coadapt_lab.cli_reference import render
+from coadapt_lab.cli.reference import render
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_the_cli_reference_is_generated_from_the_current_app():
     assert (ROOT / "docs" / "cli.md").read_text() == render(app), (
-        "docs/cli.md is stale: run `python -m coadapt_lab.cli_reference > docs/cli.md`"
+        "docs/cli.md is stale: run `python -m coadapt_lab.cli.reference > docs/cli.md`"
     )
 
 

@@ -16,10 +16,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.ingest import run_trials
 from coadapt_lab.learn.learner import Learner
-from coadapt_lab.project import open_project, start_design
-from coadapt_lab.robot import RobotModel
+from coadapt_lab.project.directory import open_project, start_design
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.trials.ingest import run_trials
 
 onnxruntime = pytest.importorskip("onnxruntime")
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def trained(tmp_path_factory):
     """A project with two trained designs' worth of trials on design 1 and a design 2 without
     episodes."""
-    from coadapt_lab.project import init_project
+    from coadapt_lab.project.directory import init_project
 
     root = tmp_path_factory.mktemp("export") / "lab"
     with init_project(root, robot="daisy", seed=0, preset="quick") as project:

@@ -15,12 +15,12 @@ from conftest import assert_user_error, run_cli
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coadapt_lab.assembly import assembly_problems
-from coadapt_lab.designs import DesignSpace
-from coadapt_lab.fabricate import SegmentTemplate, bolt_positions, design_parts, write_parts
-from coadapt_lab.project import start_design
+from coadapt_lab.fabrication.assembly import assembly_problems
+from coadapt_lab.fabrication.fabricate import SegmentTemplate, bolt_positions, design_parts, write_parts
+from coadapt_lab.project.directory import start_design
 from coadapt_lab.resources import data_root
-from coadapt_lab.robot import RobotModel
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.model import RobotModel
 
 TEMPLATE = SegmentTemplate.load()
 

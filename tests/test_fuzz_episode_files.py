@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from conftest import CLI, cli_env
 
-from coadapt_lab.ingest import import_files, write_template
-from coadapt_lab.project import init_project, start_design
+from coadapt_lab.project.directory import init_project, start_design
+from coadapt_lab.trials.ingest import import_files, write_template
 
 ADDRESS_SPACE_CAP = 3 << 30  # the CLI with torch and rerun loaded maps about 2.3 GiB
 RSS_LIMIT_KB = 900_000  # an import of a template-sized file peaks near 400 MB

@@ -18,13 +18,13 @@ from hypothesis import strategies as st
 from coadapt_lab.adapters.hebi_daisy import HebiDaisyAdapter, HebiDaisyImitation, module_names
 from coadapt_lab.adapters.pose_sources import UdpJsonPoseSource, open_pose_source
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.config import SimConfig
-from coadapt_lab.episode_file import write_episode_file
+from coadapt_lab.adapters.rollout import run_episode
+from coadapt_lab.episodes.episode_file import write_episode_file
 from coadapt_lab.errors import AdapterError
-from coadapt_lab.ingest import import_files
-from coadapt_lab.project import start_design
-from coadapt_lab.rollout import run_episode
-from coadapt_lab.tasks import WalkForward
+from coadapt_lab.project.config import SimConfig
+from coadapt_lab.project.directory import start_design
+from coadapt_lab.robots.tasks import WalkForward
+from coadapt_lab.trials.ingest import import_files
 
 pytest.importorskip("hebi")
 FAST = SimConfig(control_hz=100.0, episode_steps=12)  # a short, fast trial: the loop, not the gait

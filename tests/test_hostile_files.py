@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from conftest import assert_user_error, run_cli
 
-from coadapt_lab.episode_file import write_episode_file
-from coadapt_lab.episodes import Episode
-from coadapt_lab.project import init_project, start_design
+from coadapt_lab.episodes.episode import Episode
+from coadapt_lab.episodes.episode_file import write_episode_file
+from coadapt_lab.project.directory import init_project, start_design
 
 
 @pytest.fixture(scope="module")
@@ -184,8 +184,8 @@ def test_training_that_turns_the_networks_non_finite_is_undone(tmp_path, caplog)
     import torch
     from conftest import configure
 
-    from coadapt_lab.ingest import store_episode
     from coadapt_lab.learn.learner import Learner
+    from coadapt_lab.trials.ingest import store_episode
 
     with init_project(tmp_path / "lab", robot="daisy", seed=0, preset="quick") as project:
         project = configure(project, sac__hidden_size=16, sac__batch_size=8,

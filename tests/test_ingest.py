@@ -12,12 +12,12 @@ import pytest
 from conftest import assert_user_error, configure, run_cli, spawn_cli
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.episode_file import write_episode_file
-from coadapt_lab.episodes import Episode
-from coadapt_lab.ingest import import_files, run_trials, write_template
+from coadapt_lab.episodes.episode import Episode
+from coadapt_lab.episodes.episode_file import write_episode_file
 from coadapt_lab.learn.learner import Learner
-from coadapt_lab.project import open_project, start_design
-from coadapt_lab.tasks import WalkForward
+from coadapt_lab.project.directory import open_project, start_design
+from coadapt_lab.robots.tasks import WalkForward
+from coadapt_lab.trials.ingest import import_files, run_trials, write_template
 
 
 def small(project, **extra):

@@ -7,11 +7,11 @@ import numpy as np
 import torch
 from conftest import assert_user_error, configure, run_cli
 
-from coadapt_lab.episodes import Episode
-from coadapt_lab.export_policy import DeployedPolicy
+from coadapt_lab.episodes.episode import Episode
+from coadapt_lab.learn.export_policy import DeployedPolicy
 from coadapt_lab.learn.learner import Learner
-from coadapt_lab.project import init_project, start_design
-from coadapt_lab.robot import RobotModel
+from coadapt_lab.project.directory import init_project, start_design
+from coadapt_lab.robots.model import RobotModel
 
 
 def _stored_episode(project, rng):

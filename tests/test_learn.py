@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 import torch
 
-from coadapt_lab.config import SACConfig, ScheduleConfig
-from coadapt_lab.episodes import Episode
+from coadapt_lab.episodes.episode import Episode
 from coadapt_lab.learn.agent import CoadaptationAgent
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.learner import Learner
-from coadapt_lab.project import open_project, start_design
+from coadapt_lab.project.config import SACConfig, ScheduleConfig
+from coadapt_lab.project.directory import open_project, start_design
 
 
 def synthetic_episode(rng, design, n_steps=10, n_obs=4, n_act=2):
@@ -114,7 +114,7 @@ def run_episodes(project, space, seeds, learner=None):
 
 
 def test_training_in_two_processes_with_a_stop_equals_training_in_one(tmp_path, space):
-    from coadapt_lab.project import init_project
+    from coadapt_lab.project.directory import init_project
 
     one = tiny_project(init_project(tmp_path / "one", "daisy", 1, "quick"))
     two = tiny_project(init_project(tmp_path / "two", "daisy", 1, "quick"))
@@ -127,7 +127,7 @@ def test_training_in_two_processes_with_a_stop_equals_training_in_one(tmp_path, 
 
 
 def test_episodes_stored_after_the_last_checkpoint_are_trained_on_open(tmp_path, space):
-    from coadapt_lab.project import init_project
+    from coadapt_lab.project.directory import init_project
 
     one = tiny_project(init_project(tmp_path / "one", "daisy", 1, "quick"))
     two = tiny_project(init_project(tmp_path / "two", "daisy", 1, "quick"))

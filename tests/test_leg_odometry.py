@@ -10,11 +10,11 @@ import pytest
 from coadapt_lab.adapters.leg_odometry import LegOdometryPoseSource
 from coadapt_lab.adapters.pose_sources import PoseLost, open_pose_source
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.config import SimConfig
-from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import AdapterError
-from coadapt_lab.gaits import Gait
-from coadapt_lab.robot import quat_to_matrix
+from coadapt_lab.project.config import SimConfig
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.gaits import Gait
+from coadapt_lab.robots.model import quat_to_matrix
 
 
 def _wxyz(matrix):
@@ -93,7 +93,7 @@ def test_taking_every_low_foot_as_planted_would_not_do():
 
 
 def test_without_imu_readings_the_pose_is_lost_unless_the_body_is_taken_as_level():
-    from coadapt_lab.robot import RobotModel
+    from coadapt_lab.robots.model import RobotModel
 
     model = RobotModel(DesignSpace.for_robot("daisy").original())
     no_imu = np.full((model.n_joints, 4), np.nan)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import configure, run_cli, spawn_cli
 
-from coadapt_lab.project import init_project, open_project
+from coadapt_lab.project.directory import init_project, open_project
 
 N_DESIGNS, EPISODES = 2, 2  # the initial design, then an exploitation
 

@@ -1,10 +1,10 @@
 import numpy as np
 import torch
 
-from coadapt_lab.config import SACConfig
-from coadapt_lab.designs import DesignSpace
 from coadapt_lab.learn.sac import SAC
+from coadapt_lab.project.config import SACConfig
 from coadapt_lab.propose.objective import QObjective
+from coadapt_lab.robots.designs import DesignSpace
 
 
 def test_the_batched_q_objective_equals_scoring_each_design_alone():

@@ -11,10 +11,10 @@ import pytest
 from conftest import assert_user_error, configure, run_cli
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.episode_file import read_episode_file, write_episode_file
-from coadapt_lab.ingest import episode_layout, run_trials
-from coadapt_lab.project import init_project, open_project, start_design
-from coadapt_lab.robot import RobotModel
+from coadapt_lab.episodes.episode_file import read_episode_file, write_episode_file
+from coadapt_lab.project.directory import init_project, open_project, start_design
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.trials.ingest import episode_layout, run_trials
 
 
 def _small(project, **extra):
@@ -36,7 +36,7 @@ def lab(tmp_path):
         start_design(project, project.design_space.original().as_dict(), "initial")
         adapter = PyBulletSimAdapter(project.config.sim)
         adapter.mount(project.design_space.original())
-        from coadapt_lab.rollout import run_episode
+        from coadapt_lab.adapters.rollout import run_episode
 
         episode, _ = run_episode(adapter, lambda o: np.zeros(18), 0, project.config.task)
         adapter.close()
@@ -306,7 +306,7 @@ def test_the_report_lists_infeasible_designs_with_reasons_and_marks_as_built_val
 
 
 def test_training_on_an_imported_file_reports_its_updates_as_they_go(lab, tmp_path):
-    from coadapt_lab.ingest import import_files
+    from coadapt_lab.trials.ingest import import_files
 
     root, episode = lab
     heard = []

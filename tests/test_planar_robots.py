@@ -17,14 +17,14 @@ import pytest
 import yourdfpy
 from gymnasium.utils.env_checker import check_env
 
+from coadapt_lab.adapters.gymnasium_env import environment_id
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter, silenced
-from coadapt_lab.config import make_config
-from coadapt_lab.designs import DesignSpace
-from coadapt_lab.gaits import Gait
-from coadapt_lab.robot import RobotModel
-from coadapt_lab.sim import environment_id
-from coadapt_lab.tasks import RunForward
-from coadapt_lab.urdf import urdf_path
+from coadapt_lab.project.config import make_config
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.gaits import Gait
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.tasks import RunForward
+from coadapt_lab.robots.urdf import urdf_path
 from tests.conftest import run_cli
 
 # robot -> (states, actions, design dimensions) and the design's nominal lengths: the paper's
@@ -225,7 +225,7 @@ def test_the_planar_rewards_are_the_papers():
 
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_the_gymnasium_environment_passes_check_env(robot):
-    import coadapt_lab.sim  # noqa: F401  (registers the ids)
+    import coadapt_lab.adapters.gymnasium_env  # noqa: F401  (registers the ids)
 
     (n_obs, n_act, _), _, _ = PAPER[robot]
     env = gym.make(environment_id(robot))
@@ -317,10 +317,10 @@ def test_the_half_cheetah_starts_as_the_papers_code_starts_it():
 def test_a_torque_controlled_robot_refuses_a_policy_export_and_a_csv_trial_with_one_line(tmp_path):
     """Both speak of a robot's joint position targets, which a torque-controlled robot's actions
     are not: one line each, nothing written."""
-    from coadapt_lab.episode_csv import episode_from_csv
+    from coadapt_lab.episodes.episode_csv import episode_from_csv
     from coadapt_lab.errors import InvalidEpisode, LabError
-    from coadapt_lab.export_policy import export_design_policy
-    from coadapt_lab.project import init_project, start_design
+    from coadapt_lab.learn.export_policy import export_design_policy
+    from coadapt_lab.project.directory import init_project, start_design
 
     with init_project(tmp_path / "lab", robot="half-cheetah", seed=0, preset="quick") as project:
         start_design(project, project.design_space.original().as_dict(), "initial")

@@ -7,7 +7,7 @@ import time
 import pytest
 
 from coadapt_lab.errors import ConfigError, ProjectExists, ProjectLocked, ProjectNotFound
-from coadapt_lab.project import find_project_root, init_project, open_project, start_design
+from coadapt_lab.project.directory import find_project_root, init_project, open_project, start_design
 
 
 def test_init_creates_the_project_directory_and_reopens(tmp_path):
@@ -74,7 +74,7 @@ def test_a_killed_lock_holder_does_not_block(project):
         [
             sys.executable,
             "-c",
-            "import sys, time; from coadapt_lab.project import open_project\n"
+            "import sys, time; from coadapt_lab.project.directory import open_project\n"
             "p = open_project(sys.argv[1])\n"
             "with p.lock():\n    print('locked', flush=True); time.sleep(60)",
             str(project.root),
@@ -97,7 +97,7 @@ def test_wait_blocks_until_the_holder_releases(project):
         [
             sys.executable,
             "-c",
-            "import sys, time; from coadapt_lab.project import open_project\n"
+            "import sys, time; from coadapt_lab.project.directory import open_project\n"
             "p = open_project(sys.argv[1])\n"
             "with p.lock():\n    print('locked', flush=True); time.sleep(1.0)",
             str(project.root),

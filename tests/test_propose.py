@@ -7,16 +7,16 @@ import numpy as np
 import pytest
 from conftest import assert_user_error, configure, run_cli
 
-from coadapt_lab.episodes import Episode
+from coadapt_lab.episodes.episode import Episode
 from coadapt_lab.errors import ProposalRefused
 from coadapt_lab.learn.learner import Learner
-from coadapt_lab.project import init_project, open_project, start_design
+from coadapt_lab.project.directory import init_project, open_project, start_design
 from coadapt_lab.propose.cmaes import cmaes_maximise
 from coadapt_lab.propose.constraints import Constraints
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
 from coadapt_lab.propose.pso import PSOSettings
 from coadapt_lab.propose.schedule import initial_designs
-from coadapt_lab.support import check_support
+from coadapt_lab.robots.support import check_support
 
 # The synthetic task: a per-step reward that is known, 1 - mean squared distance of the front
 # pair's parameters (scaled) to TARGET, less a small action cost. The lab varies only the

@@ -8,11 +8,11 @@ import torch
 from conftest import assert_user_error, run_cli
 from test_ingest import small, trials
 
-from coadapt_lab.episode_file import write_episode_file
-from coadapt_lab.ingest import import_files
+from coadapt_lab.episodes.episode_file import write_episode_file
 from coadapt_lab.learn.learner import Learner
-from coadapt_lab.project import init_project, open_project, start_design
-from coadapt_lab.quarantine import quarantine, remove, restore
+from coadapt_lab.project.directory import init_project, open_project, start_design
+from coadapt_lab.trials.ingest import import_files
+from coadapt_lab.trials.quarantine import quarantine, remove, restore
 
 
 @pytest.fixture(scope="module")

@@ -44,9 +44,9 @@ def test_readers_work_on_a_read_only_project_and_writers_are_refused(read_only_l
 def test_a_project_the_user_cannot_write_opens_read_only(tmp_path, monkeypatch):
     """Without a mount: where the OS says the folder is not writable, the store opens read-only
     and a writer's lock is refused before any file is touched."""
-    import coadapt_lab.project as project_module
+    import coadapt_lab.project.directory as project_module
     from coadapt_lab.errors import ProjectReadOnly
-    from coadapt_lab.project import open_project, status_report
+    from coadapt_lab.project.directory import open_project, status_report
 
     assert run_cli("init", str(tmp_path / "lab"), "--preset", "quick").returncode == 0
     db = tmp_path / "lab" / "coadapt.db"

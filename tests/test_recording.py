@@ -10,14 +10,14 @@ from conftest import assert_user_error, run_cli
 from test_ingest import episode_arrays, small, write_file
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.ingest import import_files, store_episode
-from coadapt_lab.project import start_design
+from coadapt_lab.adapters.rollout import run_episode
+from coadapt_lab.project.directory import start_design
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
-from coadapt_lab.recording import episode_path, read_recording, record_episode, record_proposals
-from coadapt_lab.recording_layout import RobotNames
-from coadapt_lab.robot import RobotModel
-from coadapt_lab.rollout import run_episode
-from coadapt_lab.tasks import WalkForward
+from coadapt_lab.review.layout import RobotNames
+from coadapt_lab.review.recording import episode_path, read_recording, record_episode, record_proposals
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.tasks import WalkForward
+from coadapt_lab.trials.ingest import import_files, store_episode
 
 
 def column(batches, name):
@@ -223,7 +223,7 @@ def test_proposals_have_their_own_layout_and_follow_an_ingest(lab):
 
 
 def test_view_compare_puts_two_designs_best_evaluations_side_by_side(lab):
-    from coadapt_lab.episodes import Episode
+    from coadapt_lab.episodes.episode import Episode
 
     episode, _ = simulated_episode(lab)
     evaluation = Episode(**{**episode.__dict__, "purpose": "eval"})

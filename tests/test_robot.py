@@ -4,9 +4,9 @@ import yourdfpy
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coadapt_lab.designs import DesignSpace
-from coadapt_lab.robot import RobotModel
-from coadapt_lab.urdf import urdf_path, urdf_text
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.urdf import urdf_path, urdf_text
 
 SPACE = DesignSpace.for_robot("daisy")
 designs = st.tuples(*[st.floats(p.low, p.high) for p in SPACE.parameters]).map(SPACE.validate)

@@ -7,10 +7,10 @@ import textwrap
 import numpy as np
 import pytest
 
-from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import ConfigError
-from coadapt_lab.robot import RobotModel
-from coadapt_lab.robot_description import parse_description
+from coadapt_lab.robots.description import parse_description
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.model import RobotModel
 
 JOINT_BODY = 'actuator = "servo"\nlower = -1.0\nupper = 1.0\nstand = 0.0\naction_range = 0.5\n'
 SMALL = textwrap.dedent(
@@ -177,8 +177,8 @@ def test_joints_that_form_a_cycle_are_refused(tmp_path):
 
 def test_the_model_of_a_design_takes_its_lengths_masses_and_feet_from_the_description(tmp_path, monkeypatch):
     description, _ = parsed(tmp_path)
-    monkeypatch.setattr("coadapt_lab.robot.robot_description", lambda robot: description)
-    monkeypatch.setattr("coadapt_lab.designs.robot_description", lambda robot: description)
+    monkeypatch.setattr("coadapt_lab.robots.model.robot_description", lambda robot: description)
+    monkeypatch.setattr("coadapt_lab.robots.designs.robot_description", lambda robot: description)
     space = DesignSpace.for_robot("stick")
     model = RobotModel(space.from_mapping({"bar_length": 0.3}), "stick")
     bar = model.link("left/bar")

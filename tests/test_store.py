@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 import sqlite_utils
 
-from coadapt_lab.episodes import Episode
+from coadapt_lab.episodes.episode import Episode
 from coadapt_lab.errors import NotFound
-from coadapt_lab.store import SCHEMA_VERSION, Store, m001_initial_schema, migrations
+from coadapt_lab.project.store import SCHEMA_VERSION, Store, m001_initial_schema, migrations
 
 
 def make_episode(n_steps=5, seed=0):

@@ -17,13 +17,13 @@ import torch
 from conftest import CLI, assert_user_error, cli_env, run_cli
 
 from coadapt_lab.errors import LabError
-from coadapt_lab.main_job import run_coadaptation
-from coadapt_lab.project import Project, best_evaluation_report, init_project, open_project
+from coadapt_lab.project.directory import Project, best_evaluation_report, init_project, open_project
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
 from coadapt_lab.propose.schedule import finished_designs
 from coadapt_lab.ray_session import check_joinable, check_reachable, cluster_address
-from coadapt_lab.study import open_study
-from coadapt_lab.study_runner import run_member
+from coadapt_lab.studies.runner import run_member
+from coadapt_lab.studies.study import open_study
+from coadapt_lab.trials.main_job import run_coadaptation
 
 # every budget at its smallest: the machinery, not the learning
 TINY = {

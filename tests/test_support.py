@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.gaits import Gait
-from coadapt_lab.support import SupportOracle, check_support
+from coadapt_lab.robots.gaits import Gait
+from coadapt_lab.robots.support import SupportOracle, check_support
 
 CLEARANCE = 0.05  # m, the default proposal.min_clearance
 
@@ -62,7 +62,7 @@ def test_the_quasi_static_loads_agree_with_the_simulation_holding_a_tripod(space
 
 
 def test_the_oracle_checks_each_design_once(space, monkeypatch):
-    import coadapt_lab.support as support
+    import coadapt_lab.robots.support as support
 
     calls = []
     real = support.check_support

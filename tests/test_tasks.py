@@ -4,9 +4,9 @@ walk figures a lab judges a trial by."""
 import numpy as np
 import pytest
 
-from coadapt_lab.designs import DesignSpace
-from coadapt_lab.robot import RobotModel
-from coadapt_lab.tasks import WalkForward
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.tasks import WalkForward
 
 UPRIGHT = 0.24  # m, the stock chassis height
 

@@ -1,7 +1,7 @@
 """The HardwareAdapter protocol: what a lab implements to run trials on its robot.
 
 The adapter owns I/O with the body (mount, reset, step, close). Reward and termination belong to
-the task (`coadapt_lab.tasks`), the same code for the simulation and the robot.
+the task (`coadapt_lab.robots.tasks`), the same code for the simulation and the robot.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from coadapt_lab.designs import Design
+from coadapt_lab.robots.designs import Design
 
 
 @dataclass(frozen=True)

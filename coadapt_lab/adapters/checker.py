@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from coadapt_lab.adapters.base import HardwareAdapter
-from coadapt_lab.designs import Design
 from coadapt_lab.errors import AdapterError
+from coadapt_lab.robots.designs import Design
 
 
 def check_adapter(adapter: HardwareAdapter, design: Design, n_steps: int = 10) -> None:

@@ -26,11 +26,11 @@ from coadapt_lab.adapters.base import AdapterSpec
 from coadapt_lab.adapters.joint_calibration import JointCalibration
 from coadapt_lab.adapters.leg_odometry import LegOdometryPoseSource
 from coadapt_lab.adapters.pose_sources import ENV_VAR, PoseLost, open_pose_source
-from coadapt_lab.config import SimConfig
-from coadapt_lab.designs import Design, DesignSpace
 from coadapt_lab.errors import AdapterError
-from coadapt_lab.observation import build_observation, euler_from_quaternion
-from coadapt_lab.robot import RobotModel
+from coadapt_lab.project.config import SimConfig
+from coadapt_lab.robots.designs import Design, DesignSpace
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.observation import build_observation, euler_from_quaternion
 
 FAMILY = "Daisy"
 FEEDBACK_HZ = 200.0  # HEBI's Daisy controller

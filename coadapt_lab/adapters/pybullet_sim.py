@@ -7,7 +7,7 @@ Daisy), physics at the configured rate or finer: a design whose light joints can
 stably at the configured step gets a divided one (`Actuators.stable_substeps`). On a
 position-controlled robot (Daisy) actions in [-1, 1] map to joint targets through the robot model
 (0 = stand pose), and every physics step applies the torque of each joint's position controller
-(`coadapt_lab.actuators`: HEBI's gains, output limits and the motors' torque-speed line), the
+(`coadapt_lab.robots.actuators`: HEBI's gains, output limits and the motors' torque-speed line), the
 target rate-limited to the joint's top speed. On a torque-controlled one (the planar tasks) an
 action is a torque, held over the control step, as the paper's code applies it. Limits are never
 raised to make a design work.
@@ -24,15 +24,15 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from coadapt_lab.actuators import Actuators
 from coadapt_lab.adapters.base import AdapterSpec
-from coadapt_lab.config import SimConfig
-from coadapt_lab.designs import Design, DesignSpace
 from coadapt_lab.errors import AdapterError
-from coadapt_lab.observation import build_observation, euler_from_quaternion
-from coadapt_lab.robot import RobotModel
-from coadapt_lab.robot_description import robot_description
-from coadapt_lab.urdf import PLANAR_JOINTS, urdf_path
+from coadapt_lab.project.config import SimConfig
+from coadapt_lab.robots.actuators import Actuators
+from coadapt_lab.robots.description import robot_description
+from coadapt_lab.robots.designs import Design, DesignSpace
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.observation import build_observation, euler_from_quaternion
+from coadapt_lab.robots.urdf import PLANAR_JOINTS, urdf_path
 
 
 @contextmanager

@@ -48,7 +48,7 @@ def load_adapter(name: str, **options: Any) -> Any:
 
 def adapter_name_for(name: str | None, robot: str) -> str:
     """`name`, or where none is given the simulation the robot's description names."""
-    from coadapt_lab.robot_description import robot_description
+    from coadapt_lab.robots.description import robot_description
 
     return name or robot_description(robot).simulation
 

@@ -10,11 +10,11 @@ import numpy as np
 
 from coadapt_lab.adapters.checker import check_adapter
 from coadapt_lab.adapters.registry import open_adapter
-from coadapt_lab.config import make_config
-from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import LabError
-from coadapt_lab.gaits import Gait
-from coadapt_lab.tasks import heading
+from coadapt_lab.project.config import make_config
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.gaits import Gait
+from coadapt_lab.robots.tasks import heading
 
 
 def main(name: str, robot: str = "daisy") -> None:

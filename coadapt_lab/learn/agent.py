@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from coadapt_lab.config import SACConfig, ScheduleConfig
 from coadapt_lab.learn.buffers import ReplayData
 from coadapt_lab.learn.input_scaling import InputScaling
 from coadapt_lab.learn.sac import SAC
+from coadapt_lab.project.config import SACConfig, ScheduleConfig
 
 Progress = Callable[[int, int], None]  # (updates done, updates)
 PROGRESS_EVERY = 25  # updates between progress reports

@@ -15,7 +15,7 @@ from typing import Any
 import torch
 
 from coadapt_lab.files import atomic_write_bytes, sha256_file
-from coadapt_lab.store import Store
+from coadapt_lab.project.store import Store
 
 KIND = "agent"
 log = logging.getLogger("coadapt_lab")

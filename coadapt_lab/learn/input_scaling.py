@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from coadapt_lab.robot import RobotModel
+    from coadapt_lab.robots.model import RobotModel
 
 JOINT_SPEED_SCALE = 0.1  # the paper's code's joint speed factor
 

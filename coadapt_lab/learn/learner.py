@@ -17,15 +17,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from coadapt_lab.episodes import Episode
+from coadapt_lab.episodes.episode import Episode
 from coadapt_lab.learn.agent import CoadaptationAgent
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.checkpoints import load_latest, save_checkpoint
 from coadapt_lab.learn.input_scaling import input_scaling
-from coadapt_lab.project import Project
+from coadapt_lab.project.directory import Project
 
 if TYPE_CHECKING:
-    from coadapt_lab.robot import RobotModel
+    from coadapt_lab.robots.model import RobotModel
 
 log = logging.getLogger("coadapt_lab")
 
@@ -69,7 +69,7 @@ class Learner:
     def open(cls, project: Project) -> Learner:
         """The learner for a project's robot, sized from its robot description (the original
         design's model: the networks serve every design)."""
-        from coadapt_lab.robot import RobotModel
+        from coadapt_lab.robots.model import RobotModel
 
         return cls(project, RobotModel(project.design_space.original(), project.config.project.robot))
 

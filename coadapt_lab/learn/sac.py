@@ -11,10 +11,10 @@ from typing import Any
 
 import torch
 
-from coadapt_lab.config import SACConfig
 from coadapt_lab.learn import compiled
 from coadapt_lab.learn.fused_update import AdamState, Layers, UpdateConstants, UpdateTensors
 from coadapt_lab.learn.networks import Actor, twin_critic
+from coadapt_lab.project.config import SACConfig
 
 
 @cache

@@ -9,8 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coadapt_lab.designs import DesignSpace
 from coadapt_lab.errors import ConfigError, InvalidDesign
+from coadapt_lab.robots.designs import DesignSpace
 
 INFEASIBLE_PENALTY = 1e6  # per unit of keep-out distance intruded: far below any real objective
 

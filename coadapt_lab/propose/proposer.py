@@ -22,7 +22,8 @@ import torch
 from coadapt_lab.errors import ProposalRefused
 from coadapt_lab.learn.learner import Learner
 from coadapt_lab.learn.sac import compute_dtype
-from coadapt_lab.project import Project, start_design
+from coadapt_lab.project.directory import Project, start_design
+from coadapt_lab.project.store import DesignRow
 from coadapt_lab.propose.cmaes import cmaes_maximise
 from coadapt_lab.propose.constraints import Constraints
 from coadapt_lab.propose.exploration import NoveltyObjective, random_design
@@ -32,8 +33,7 @@ from coadapt_lab.propose.rollout_pool import AUTO_MIN_ROLLOUTS, RolloutPool
 from coadapt_lab.propose.schedule import Slot, episode_budget, initial_designs, next_slot
 from coadapt_lab.propose.sim_objective import SimObjective
 from coadapt_lab.ray_session import ray_session
-from coadapt_lab.store import DesignRow
-from coadapt_lab.support import SupportOracle
+from coadapt_lab.robots.support import SupportOracle
 
 Progress = Callable[[int, int], None]
 DISTINCT = 0.1  # scaled distance below which two candidates count as the same alternative
@@ -160,7 +160,7 @@ class DesignSearch:
 
     @property
     def support(self) -> SupportOracle | None:
-        """Whether a design stands and holds a tripod (`coadapt_lab.support`), checked once each;
+        """Whether a design stands and holds a tripod (`coadapt_lab.robots.support`), checked once each;
         None when proposal.support_check is off."""
         if not self.config.support_check:
             return None

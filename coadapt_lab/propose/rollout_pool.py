@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from coadapt_lab.config import SACConfig, ScheduleConfig, SimConfig
-from coadapt_lab.designs import DesignSpace
-from coadapt_lab.tasks import Task
+from coadapt_lab.project.config import SACConfig, ScheduleConfig, SimConfig
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.tasks import Task
 
 # below this many rollouts a local Ray's start (seconds) costs more than the cores it adds
 AUTO_MIN_ROLLOUTS = 200

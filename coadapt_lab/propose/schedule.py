@@ -8,12 +8,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from coadapt_lab.config import ScheduleConfig
-from coadapt_lab.designs import DesignSpace
-from coadapt_lab.store import DesignRow
+from coadapt_lab.project.config import ScheduleConfig
+from coadapt_lab.project.store import DesignRow
+from coadapt_lab.robots.designs import DesignSpace
 
 if TYPE_CHECKING:
-    from coadapt_lab.project import Project
+    from coadapt_lab.project.directory import Project
 
 SCHEDULED_ORIGINS = ("initial", "exploit", "explore")
 

@@ -9,10 +9,10 @@ from typing import Any
 import numpy as np
 
 from coadapt_lab.adapters.base import HardwareAdapter
-from coadapt_lab.designs import DesignSpace
+from coadapt_lab.adapters.rollout import run_episode
 from coadapt_lab.learn.agent import CoadaptationAgent
-from coadapt_lab.rollout import run_episode
-from coadapt_lab.tasks import Task
+from coadapt_lab.robots.designs import DesignSpace
+from coadapt_lab.robots.tasks import Task
 
 
 class SimObjective:

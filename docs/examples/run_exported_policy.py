@@ -20,7 +20,7 @@ import numpy as np
 import onnxruntime
 
 from coadapt_lab.adapters.registry import open_adapter
-from coadapt_lab.config import make_config
+from coadapt_lab.project.config import make_config
 
 
 def targets_to_actions(targets: np.ndarray, joints: list[dict]) -> np.ndarray:

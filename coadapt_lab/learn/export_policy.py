@@ -1,0 +1,205 @@
+"""`export-policy`: the deterministic individual policy of a design as a file for the robot's
+controller (ONNX or TorchScript). The design input and the action scaling are built in: the
+file maps the robot's observation vector to joint position targets in radians. A JSON file
+next to it documents the observation layout, the outputs and where the policy came from."""
+
+from __future__ import annotations
+
+import copy
+import io
+import json
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from coadapt_lab.errors import LabError
+from coadapt_lab.files import atomic_write_bytes
+from coadapt_lab.learn.input_scaling import InputScaling, input_scaling
+from coadapt_lab.learn.networks import Actor
+from coadapt_lab.robots.description import BASE_OBSERVABLES
+from coadapt_lab.robots.model import RobotModel
+
+FORMATS = ("onnx", "torchscript")
+
+
+class DeployedPolicy(nn.Module):
+    """(observation (B, n_obs), previous_targets (B, n_joints)) float32 -> joint position targets
+    (B, n_joints) in rad: the policy's targets, moved from the previous ones by no more than each
+    joint's top speed over one control period (the simulation ramps its targets the same way)."""
+
+    def __init__(
+        self,
+        actor: Actor,
+        scaled_design: np.ndarray,
+        model: RobotModel,
+        control_hz: float,
+        input_scaling: InputScaling | None = None,
+    ):
+        super().__init__()
+        self.actor = copy.deepcopy(actor).eval()
+        n_obs = len(model.observation_names)
+        offset, scale = (
+            (np.zeros(n_obs), np.ones(n_obs))
+            if input_scaling is None
+            else (input_scaling.offset, input_scaling.scale)
+        )  # what the networks see of an observation, as the agent feeds them
+        self.register_buffer("obs_offset", torch.as_tensor(offset, dtype=torch.float32))
+        self.register_buffer("obs_scale", torch.as_tensor(scale, dtype=torch.float32))
+        stand = torch.as_tensor(model.stand_pose, dtype=torch.float32)
+        self.register_buffer("design", torch.as_tensor(scaled_design, dtype=torch.float32)[None])
+        self.register_buffer("stand", stand)
+        self.register_buffer("up", torch.as_tensor(model.action_high, dtype=torch.float32) - stand)
+        self.register_buffer("down", stand - torch.as_tensor(model.action_low, dtype=torch.float32))
+        self.register_buffer("max_step", torch.as_tensor(max_steps(model, control_hz), dtype=torch.float32))
+
+    def forward(self, observation: torch.Tensor, previous_targets: torch.Tensor) -> torch.Tensor:
+        seen = (observation - self.obs_offset) * self.obs_scale
+        x = torch.cat([seen, self.design.expand(observation.shape[0], -1)], dim=1)
+        action = self.actor.deterministic(x)
+        wanted = self.stand + torch.where(action >= 0, action * self.up, action * self.down)
+        return torch.clamp(wanted, previous_targets - self.max_step, previous_targets + self.max_step)
+
+
+def max_steps(model: RobotModel, control_hz: float) -> np.ndarray:
+    """(n_joints,) rad: the most a joint's target moves in one control period (its top speed)."""
+    return model.max_speeds / control_hz
+
+
+def export_policy(
+    policy: DeployedPolicy, n_obs: int, fmt: str, out: Path, description: dict[str, Any]
+) -> Path:
+    """Write the policy and `<out>.json`; returns the JSON's path."""
+    if fmt not in FORMATS:
+        raise LabError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    if out.is_dir():
+        raise LabError(f"--out {out}: is a directory; expected a file name")
+    example = (torch.zeros(1, n_obs), policy.stand[None].clone())
+    buffer = io.BytesIO()
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript-based exporters announce their successors
+        if fmt == "onnx":
+            torch.onnx.export(
+                policy,
+                example,
+                buffer,
+                dynamo=False,
+                input_names=["observation", "previous_targets"],
+                output_names=["joint_targets"],
+                dynamic_axes={
+                    name: {0: "batch"} for name in ("observation", "previous_targets", "joint_targets")
+                },
+            )
+        else:
+            torch.jit.save(torch.jit.trace(policy, example), buffer)
+    sidecar = out.with_name(out.name + ".json")
+    atomic_write_bytes(out, buffer.getvalue())
+    atomic_write_bytes(sidecar, (json.dumps(description, indent=2) + "\n").encode())
+    return sidecar
+
+
+def export_design_policy(
+    project: Any, design_id: int | None, fmt: str, out: Path, population: bool = False
+) -> Path:
+    """Export a design's individual policy (its newest checkpoint), or with `population` the
+    design-conditioned population policy for it (the newest checkpoint of any design; before any
+    training, the untrained one the project's first trials start from): the controller of a new
+    prototype's first trials."""
+    from coadapt_lab.learn.agent import CoadaptationAgent
+    from coadapt_lab.learn.checkpoints import load_latest
+    from coadapt_lab.trials.ingest import episode_layout
+
+    store, space, config = project.store, project.design_space, project.config
+    if project.description.control != "position":
+        raise LabError(
+            f"export-policy: {config.project.robot} is torque-controlled (a simulated task): an "
+            "exported policy commands a robot's joint position targets"
+        )
+    row = store.design_or_current(design_id)
+    found = load_latest(store, project.networks_dir, None if population else row.id)
+    if found is None and not population:
+        raise LabError(
+            f"{row.label} has no trained policy yet: ingest episodes for it first, or export the "
+            "population policy for its first trials (--population)"
+        )
+    layout = episode_layout(project)
+    scaling = input_scaling(
+        config.sac.observation_scaling, RobotModel(space.original(), config.project.robot)
+    )
+    agent = CoadaptationAgent(
+        layout.n_obs, layout.n_act, space.dim, config.sac, config.schedule, project.seed, scaling
+    )
+    if found is not None:
+        agent.load_state_dict(found[1])
+    design = project.built_design(row)
+    model = RobotModel(design, config.project.robot)
+    actor = (agent.population if population else agent.individual).actor
+    control_hz = config.sim.control_hz
+    policy = DeployedPolicy(actor, space.to_unit(design.vector), model, control_hz, scaling)
+    description = _sidecar(model, layout.n_obs, control_hz) | {
+        "format": fmt,
+        "policy": "population" if population else "individual",
+        "trained": found is not None,
+        "design_id": row.id,
+        "design": row.effective_params,
+        "as_built": row.as_built is not None,
+        "checkpoint": found[0]["path"] if found else None,
+    }
+    return export_policy(policy, layout.n_obs, fmt, out, description)
+
+
+def _sidecar(model: RobotModel, n_obs: int, control_hz: float) -> dict[str, Any]:
+    """What a robot's controller needs to run the file: inputs, outputs, limits, rate."""
+    steps = max_steps(model, control_hz)
+    return {
+        "control_hz": control_hz,
+        "conventions": "docs/conventions.md",
+        "inputs": [
+            {
+                "name": "observation",
+                "shape": ["batch", n_obs],
+                "layout": [
+                    {"name": name, "unit": observation_unit(name)} for name in model.observation_names
+                ],
+            },
+            {
+                "name": "previous_targets",
+                "shape": ["batch", model.n_joints],
+                "unit": "rad",
+                "meaning": "the targets the controller sent last (at the first step: the measured joint positions)",
+            },
+        ],
+        "output": {
+            "name": "joint_targets",
+            "shape": ["batch", model.n_joints],
+            "unit": "rad",
+            "meaning": "position targets, within each joint's [action_low, action_high] and at most "
+            "max_step_rad from previous_targets",
+        },
+        "joints": [
+            {
+                "name": joint.name,
+                "lower_rad": joint.lower,
+                "upper_rad": joint.upper,
+                "stand_rad": float(stand),
+                "action_low_rad": float(low),
+                "action_high_rad": float(high),
+                "max_step_rad": float(step),
+                "max_speed_rad_s": joint.actuator.max_speed,
+            }
+            for joint, stand, low, high, step in zip(
+                model.joints, model.stand_pose, model.action_low, model.action_high, steps
+            )
+        ],
+        "action_mapping": "action a in [-1, 1] (the network's) to a target: stand + a * (action_high - "
+        "stand) for a >= 0, stand + a * (stand - action_low) for a < 0",
+    }
+
+
+def observation_unit(name: str) -> str:
+    """The unit of an observation name: a joint's position or velocity, or a base value."""
+    kind = name.rpartition("/")[2]
+    return {"position": "rad", "velocity": "rad/s"}.get(kind) or BASE_OBSERVABLES[kind]
