@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coadapt_lab.fabrication.fabricate import write_parts
+from coadapt_lab.fabrication.export import write_parts
 from coadapt_lab.robots.designs import DesignSpace
 
 

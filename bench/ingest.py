@@ -19,7 +19,7 @@ from coadapt_lab.episodes.episode import Episode
 from coadapt_lab.episodes.episode_file import EpisodeLayout, write_episode_file
 from coadapt_lab.learn.learner import Learner
 from coadapt_lab.project.directory import init_project, start_design
-from coadapt_lab.trials.ingest import episode_layout, import_files
+from coadapt_lab.trials.ingest import import_files
 
 
 def episode(rng: np.random.Generator, layout: EpisodeLayout, n_steps: int = 1000) -> Episode:
@@ -48,7 +48,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         with init_project(Path(tmp) / "lab", robot="daisy", seed=0, preset="paper") as project:
             start_design(project, project.design_space.original().as_dict(), "initial")
-            layout = episode_layout(project)
+            layout = project.episode_layout()
             folder = Path(tmp) / "runs"
             folder.mkdir()
             paths = []

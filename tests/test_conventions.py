@@ -8,7 +8,8 @@ import pytest
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.robots.designs import DesignSpace
-from coadapt_lab.robots.model import RobotModel, quat_to_matrix, rpy_matrix
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.rotations import quat_to_matrix, rpy_matrix
 
 SPACE = DesignSpace.for_robot("daisy")
 BASE = slice(36, 43)  # vx vy vz roll pitch yaw height

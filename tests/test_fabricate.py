@@ -16,7 +16,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from coadapt_lab.fabrication.assembly import assembly_problems
-from coadapt_lab.fabrication.fabricate import SegmentTemplate, bolt_positions, design_parts, write_parts
+from coadapt_lab.fabrication.export import write_parts
+from coadapt_lab.fabrication.parts import design_parts
+from coadapt_lab.fabrication.template import SegmentTemplate, bolt_positions
 from coadapt_lab.project.directory import start_design
 from coadapt_lab.resources import data_root
 from coadapt_lab.robots.designs import DesignSpace

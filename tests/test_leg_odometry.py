@@ -14,7 +14,7 @@ from coadapt_lab.errors import AdapterError
 from coadapt_lab.project.config import SimConfig
 from coadapt_lab.robots.designs import DesignSpace
 from coadapt_lab.robots.gaits import Gait
-from coadapt_lab.robots.model import quat_to_matrix
+from coadapt_lab.robots.rotations import quat_to_matrix
 
 
 def _wxyz(matrix):

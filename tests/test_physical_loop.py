@@ -14,7 +14,7 @@ from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.episodes.episode_file import read_episode_file, write_episode_file
 from coadapt_lab.project.directory import init_project, open_project, start_design
 from coadapt_lab.robots.model import RobotModel
-from coadapt_lab.trials.ingest import episode_layout, run_trials
+from coadapt_lab.trials.ingest import run_trials
 
 
 def _small(project, **extra):
@@ -231,7 +231,7 @@ def test_a_csv_trial_round_trips_to_the_same_episode_as_the_npz_path(lab, tmp_pa
     root, episode = lab
     with open_project(root) as project:
         model = RobotModel(project.design_space.original())
-        layout, task = episode_layout(project), project.config.task
+        layout, task = project.episode_layout(), project.config.task
     direct = read_episode_file(_write(tmp_path / "direct.npz", episode), layout, task).episode
     logged = _csv_of(tmp_path / "trial.csv", episode, model, 20.0)
     converted = run_cli(

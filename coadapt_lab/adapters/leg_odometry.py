@@ -27,7 +27,8 @@ import numpy as np
 
 from coadapt_lab.adapters.pose_sources import PoseLost, PoseSource
 from coadapt_lab.errors import AdapterError
-from coadapt_lab.robots.model import RobotModel, quat_to_matrix
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.rotations import quat_to_matrix
 
 STANCE_BAND_M = 0.015  # feet this close to the lowest one may be planted
 AGREE_M = 0.002  # planted feet move alike, to this, between two readings

@@ -19,7 +19,8 @@ import numpy as np
 from coadapt_lab.episodes.episode import Episode
 from coadapt_lab.episodes.resample import held, interpolate, interpolate_poses, step_times
 from coadapt_lab.errors import InvalidEpisode
-from coadapt_lab.robots.model import RobotModel, quat_to_matrix
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.rotations import quat_to_matrix
 from coadapt_lab.robots.tasks import Task, pitch_angles
 
 POSE_COLUMNS = tuple(f"base/{k}" for k in ("x", "y", "z", "qx", "qy", "qz", "qw"))

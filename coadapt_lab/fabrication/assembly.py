@@ -3,7 +3,7 @@ can be: no two parts intersect standing, no part cuts into an actuator, and neig
 not collide anywhere in the joint ranges the design commands (sampled poses). Also the assembly
 preview (assembly.glb): the model's other links with the exported parts in place.
 
-Parts are built in their link's frame in mm (fabricate.py); a mirrored leg takes the same part
+Parts are built in their link's frame in mm (solids.py); a mirrored leg takes the same part
 turned over, i.e. reflected through the link's x-z plane.
 """
 
@@ -16,16 +16,12 @@ import manifold3d
 import numpy as np
 import trimesh
 
-from coadapt_lab.fabrication.fabricate import (
-    SECTIONS,
-    Interface,
-    Part,
-    SegmentTemplate,
-    as_solid,
-    bolt_positions,
-)
+from coadapt_lab.fabrication.parts import Part
+from coadapt_lab.fabrication.solids import SECTIONS, as_solid
+from coadapt_lab.fabrication.template import Interface, SegmentTemplate, bolt_positions
 from coadapt_lab.robots.meshes import link_meshes
-from coadapt_lab.robots.model import RobotModel, rpy_matrix
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.rotations import rpy_matrix
 
 OVERLAP_MM3 = 1.0  # an intersection smaller than this is two faces bolted together
 N_POSES = 16  # sampled poses for the check of neighbouring legs

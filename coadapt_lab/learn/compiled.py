@@ -19,16 +19,26 @@ from collections.abc import Callable
 from dataclasses import replace
 from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import torch
 
 from coadapt_lab.errors import LabError
 from coadapt_lab.files import atomic_write_bytes
 from coadapt_lab.learn.fused_update import sac_update
+from coadapt_lab.project.config import SACConfig
 
-if TYPE_CHECKING:
-    from coadapt_lab.learn.sac import SAC, Batch
+
+class Learner(Protocol):
+    """What the choice reads of a SAC learner (learn/sac.py's SAC, which imports this module)."""
+
+    config: SACConfig
+    n_in: int
+    n_act: int
+    dtype: torch.dtype
+
+    def update(self, batch: Any) -> Any: ...
+
 
 log = logging.getLogger("coadapt_lab.compile")
 CALIBRATION_UPDATES = 40
@@ -74,7 +84,7 @@ def compiled_sac_update() -> CompiledUpdate:
     return CompiledUpdate()
 
 
-def machine_key(sac: SAC) -> str:
+def machine_key(sac: Learner) -> str:
     """What the choice depends on: this CPU, torch, threads, the sizes and the matmul dtype."""
     cfg = sac.config
     cpu = platform.processor() or platform.machine()
@@ -89,7 +99,7 @@ def machine_key(sac: SAC) -> str:
     return f"{cpu}|torch {torch.__version__}|{torch.get_num_threads()} threads|{sizes}|{sac.dtype}"
 
 
-def _updates_per_second(sac: SAC, batch: Batch, n: int) -> float:
+def _updates_per_second(sac: Learner, batch: Any, n: int) -> float:
     sac.update(batch)  # the first call compiles
     started = time.perf_counter()
     for _ in range(n):
@@ -97,7 +107,7 @@ def _updates_per_second(sac: SAC, batch: Batch, n: int) -> float:
     return n / (time.perf_counter() - started)
 
 
-def calibrate(sac: SAC, batch: Batch) -> dict[str, float | bool | str]:
+def calibrate(sac: Learner, batch: Any) -> dict[str, float | bool | str]:
     """Time both paths on a copy of `sac` (the learner itself is not touched); where compiling
     fails, the eager path is the choice and the record says why."""
     eager = copy.deepcopy(sac)
@@ -120,7 +130,7 @@ def calibrate(sac: SAC, batch: Batch) -> dict[str, float | bool | str]:
     }
 
 
-def use_compiled(sac: SAC, batch: Batch) -> bool:
+def use_compiled(sac: Learner, batch: Any) -> bool:
     """sac.compile resolved: auto reads (or makes, once) this machine's recorded choice."""
     if sac.config.compile != "auto":
         return sac.config.compile == "on"

@@ -110,7 +110,6 @@ def export_design_policy(
     prototype's first trials."""
     from coadapt_lab.learn.agent import CoadaptationAgent
     from coadapt_lab.learn.checkpoints import load_latest
-    from coadapt_lab.trials.ingest import episode_layout
 
     store, space, config = project.store, project.design_space, project.config
     if project.description.control != "position":
@@ -125,7 +124,7 @@ def export_design_policy(
             f"{row.label} has no trained policy yet: ingest episodes for it first, or export the "
             "population policy for its first trials (--population)"
         )
-    layout = episode_layout(project)
+    layout = project.episode_layout()
     scaling = input_scaling(
         config.sac.observation_scaling, RobotModel(space.original(), config.project.robot)
     )

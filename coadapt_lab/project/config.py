@@ -77,6 +77,11 @@ class ScheduleConfig:
     checkpoints_keep: int = 3  # newest checkpoints kept (plus one per finished design)
 
 
+def episode_budget(origin: str, schedule: ScheduleConfig) -> int:
+    """Training episodes a design of this origin gets (DESIGN.md §4)."""
+    return schedule.episodes_initial_design if origin == "initial" else schedule.episodes_per_design
+
+
 @dataclass(frozen=True)
 class ProposalConfig:
     strategy: str = "q"  # q | sim | random

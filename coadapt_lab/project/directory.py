@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from coadapt_lab import __version__
+from coadapt_lab.episodes.episode_file import EpisodeLayout
+from coadapt_lab.episodes.layout import episode_layout
 from coadapt_lab.errors import (
     LabError,
     ProjectExists,
@@ -27,9 +29,15 @@ from coadapt_lab.errors import (
     write_failure,
 )
 from coadapt_lab.files import atomic_write_bytes, staged_directory
-from coadapt_lab.project.config import Config, make_config, read_config, to_toml, with_settings
+from coadapt_lab.project.config import (
+    Config,
+    episode_budget,
+    make_config,
+    read_config,
+    to_toml,
+    with_settings,
+)
 from coadapt_lab.project.store import DesignRow, Store
-from coadapt_lab.propose.schedule import episode_budget
 from coadapt_lab.robots.description import RobotDescription, robot_description
 from coadapt_lab.robots.designs import Build, Design, DesignSpace
 
@@ -157,6 +165,13 @@ class Project:
                 fcntl.flock(handle, fcntl.LOCK_UN)
         finally:
             handle.close()
+
+    def episode_layout(self) -> EpisodeLayout:
+        """What this project's episodes hold (episodes/layout.py): its robot, sizes and ranges."""
+        config = self.config
+        return episode_layout(
+            config.project.robot, self.design_space, config.ingest.max_episode_steps, config.sim.control_hz
+        )
 
     def locked_by(self) -> str | None:
         """The PID holding the writer lock now, or None (a peek: the lock is not taken)."""

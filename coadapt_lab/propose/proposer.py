@@ -22,6 +22,7 @@ import torch
 from coadapt_lab.errors import ProposalRefused
 from coadapt_lab.learn.learner import Learner
 from coadapt_lab.learn.sac import compute_dtype
+from coadapt_lab.project.config import episode_budget
 from coadapt_lab.project.directory import Project, start_design
 from coadapt_lab.project.store import DesignRow
 from coadapt_lab.propose.cmaes import cmaes_maximise
@@ -30,7 +31,7 @@ from coadapt_lab.propose.exploration import NoveltyObjective, random_design
 from coadapt_lab.propose.objective import QObjective
 from coadapt_lab.propose.pso import BatchObjective, PSOSettings, SearchResult, pso_maximise
 from coadapt_lab.propose.rollout_pool import AUTO_MIN_ROLLOUTS, RolloutPool
-from coadapt_lab.propose.schedule import Slot, episode_budget, initial_designs, next_slot
+from coadapt_lab.propose.schedule import Slot, initial_designs, next_slot
 from coadapt_lab.propose.sim_objective import SimObjective
 from coadapt_lab.ray_session import ray_session
 from coadapt_lab.robots.support import SupportOracle

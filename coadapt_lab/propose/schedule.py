@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from coadapt_lab.project.config import ScheduleConfig
+from coadapt_lab.project.config import ScheduleConfig, episode_budget
 from coadapt_lab.project.store import DesignRow
 from coadapt_lab.robots.designs import DesignSpace
 
@@ -47,11 +47,6 @@ def next_slot(designs: list[DesignRow], schedule: ScheduleConfig) -> Slot:
     ]
     k = len(later)
     return Slot("exploit" if k % 2 == 0 else "explore", schedule.n_initial_designs + k)
-
-
-def episode_budget(origin: str, schedule: ScheduleConfig) -> int:
-    """Training episodes a design of this origin gets (DESIGN.md §4)."""
-    return schedule.episodes_initial_design if origin == "initial" else schedule.episodes_per_design
 
 
 def finished_designs(project: Project) -> list[int]:

@@ -23,6 +23,7 @@ import numpy as np
 
 from coadapt_lab.robots.description import Actuator, LimbSpec, LinkSpec, PartSpec, robot_description
 from coadapt_lab.robots.designs import Design
+from coadapt_lab.robots.rotations import quat_to_matrix, rot_y, rot_z, rpy_matrix
 
 
 @dataclass(frozen=True)
@@ -91,47 +92,6 @@ def combine(parts: list[tuple[float, np.ndarray, np.ndarray]]) -> Inertial:
         d = c - com
         inertia += i + m * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
     return Inertial(mass=float(mass), com=tuple(float(v) for v in com), inertia=inertia)
-
-
-def _rot_z(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _rot_y(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
-    """URDF's fixed-axis roll, pitch, yaw: Rz(yaw) Ry(pitch) Rx(roll)."""
-    roll, pitch, yaw = rpy
-    c, s = math.cos(roll), math.sin(roll)
-    return _rot_z(yaw) @ _rot_y(pitch) @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def matrix_rpy(rotation: np.ndarray) -> tuple[float, float, float]:
-    """The URDF roll, pitch, yaw of a rotation matrix (`rpy_matrix`'s inverse); at a pitch of
-    +-pi/2, where roll and yaw turn about the same axis, all of the turn goes to yaw."""
-    r = np.asarray(rotation, dtype=np.float64)
-    pitch = math.asin(max(-1.0, min(1.0, -r[2, 0])))
-    if abs(r[2, 0]) > 1.0 - 1e-12:
-        roll, yaw = 0.0, math.atan2(-r[0, 1], r[1, 1])
-    else:
-        roll, yaw = math.atan2(r[2, 1], r[2, 2]), math.atan2(r[1, 0], r[0, 0])
-    return roll + 0.0, pitch + 0.0, yaw + 0.0  # + 0.0: no "-0" in the URDF text
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """(x, y, z, w) quaternion to a rotation matrix."""
-    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def _part_inertia(part: PartSpec, mass: float, length: float) -> np.ndarray:
@@ -487,9 +447,9 @@ class RobotModel:
         """(n, 4, 4) each joint's fixed transform from its parent's frame (its origin)."""
         offsets = np.tile(np.eye(4), (len(self.joints), 1, 1))
         for offset, joint in zip(offsets, self.joints):
-            offset[:3, :3] = _rot_z(joint.origin_yaw)
+            offset[:3, :3] = rot_z(joint.origin_yaw)
             if joint.origin_pitch:
-                offset[:3, :3] = offset[:3, :3] @ _rot_y(joint.origin_pitch)
+                offset[:3, :3] = offset[:3, :3] @ rot_y(joint.origin_pitch)
             offset[:3, 3] = joint.origin_xyz
         return offsets
 

@@ -31,7 +31,7 @@ from typing import ClassVar, NamedTuple
 
 import numpy as np
 
-from coadapt_lab.robots.model import quat_to_matrix
+from coadapt_lab.robots.rotations import quat_to_matrix
 
 
 def quaternion_angle(q0: np.ndarray, q: np.ndarray) -> np.ndarray:

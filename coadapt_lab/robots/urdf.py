@@ -10,7 +10,8 @@ from xml.sax.saxutils import quoteattr
 
 from coadapt_lab.files import atomic_write_bytes
 from coadapt_lab.resources import robot_description_path
-from coadapt_lab.robots.model import Link, RobotModel, Shape, matrix_rpy, rpy_matrix
+from coadapt_lab.robots.model import Link, RobotModel, Shape
+from coadapt_lab.robots.rotations import matrix_rpy, rpy_matrix
 
 
 def _urdf_name(name: str) -> str:

@@ -18,7 +18,7 @@ import numpy as np
 
 from coadapt_lab.adapters.rollout import run_episode
 from coadapt_lab.episodes.episode import Episode
-from coadapt_lab.episodes.episode_file import EpisodeLayout, read_episode_file, write_episode_file
+from coadapt_lab.episodes.episode_file import read_episode_file, write_episode_file
 from coadapt_lab.errors import AdapterError, InvalidDesign, InvalidEpisode, LabError, write_failure
 from coadapt_lab.fabrication.as_built import beyond_tolerance, check_as_built
 from coadapt_lab.project.directory import Project
@@ -29,56 +29,6 @@ if TYPE_CHECKING:  # torch loads only once there is something to train: a reject
     from coadapt_lab.learn.learner import Learner
 
 EpisodeHook = Callable[[int, int, Episode], None]  # (episode id, design id, episode), once stored
-
-
-def episode_layout(project: Project) -> EpisodeLayout:
-    """The observation and action sizes of the project's robot (its adapter spec)."""
-    model = RobotModel(project.design_space.original(), project.config.project.robot)
-    names = model.observation_names
-    low, high = observation_ranges(model, project.design_space)
-    return EpisodeLayout(
-        robot=project.config.project.robot,
-        n_obs=len(names),
-        n_act=model.n_joints,
-        max_steps=project.config.ingest.max_episode_steps,
-        control_hz=project.config.sim.control_hz,
-        yaw_index=names.index("base/yaw") if "base/yaw" in names else None,
-        observation_low=tuple(low),
-        observation_high=tuple(high),
-        observation_names=names,
-    )
-
-
-JOINT_MARGIN = 0.5  # rad beyond a joint's limits (any design's) that a measured position may reach
-SPEED_FACTOR = 10.0  # times a joint's top speed
-BASE_RANGES = {  # docs/episode-format.md: what no trial of a legged robot reaches
-    "vx": 20.0, "vy": 20.0, "vz": 20.0, "forward_speed": 20.0, "vertical_speed": 20.0,
-    "roll": math.pi + 0.01, "pitch": math.pi + 0.01, "yaw": math.pi + 0.01, "pitch_rate": 100.0,
-}  # fmt: skip
-
-
-def observation_ranges(model: Any, space: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(n_obs,) low and high of each observation a real trial can have: every joint within its
-    limits under any design's offset, with a margin; speeds within a factor of the top speed;
-    base values within BASE_RANGES, heights between -1 and 20 m."""
-    shift_low = dict.fromkeys(model.joint_names, 0.0)
-    shift_high = dict.fromkeys(model.joint_names, 0.0)
-    for parameter, targets in zip(space.parameters, space.targets):
-        for target in targets:
-            if target.attribute == "offset":
-                shift_low[target.element] = min(shift_low[target.element], parameter.low * target.scale)
-                shift_high[target.element] = max(shift_high[target.element], parameter.high * target.scale)
-    spec = {j.name: j for j in model.description.joints}
-    lower = [spec[n].lower + shift_low[n] - JOINT_MARGIN for n in model.joint_names]
-    upper = [spec[n].upper + shift_high[n] + JOINT_MARGIN for n in model.joint_names]
-    speed = list(SPEED_FACTOR * model.max_speeds)
-    base = model.description.observation_base
-    base_low = [-1.0 if b == "height" else -BASE_RANGES[b] for b in base]
-    base_high = [20.0 if b == "height" else BASE_RANGES[b] for b in base]
-    return (
-        np.array(lower + [-s for s in speed] + base_low),
-        np.array(upper + speed + base_high),
-    )
 
 
 def store_episode(
@@ -148,7 +98,7 @@ def import_files(
     `rate`: a file at another control rate is refused ("check"), resampled or taken ("force");
     `force` also takes a design vector beyond the as-built tolerance of its design. `training`
     hears (updates done, updates of this round) while each file is trained on."""
-    layout, task = episode_layout(project), project.config.task
+    layout, task = project.episode_layout(), project.config.task
     report = ImportReport()
     learner: Learner | None = None
     files = episode_files(paths)
@@ -350,7 +300,7 @@ def _mounted(project: Project, adapter: Any) -> tuple[DesignRow, Learner]:
         raise LabError(
             "the project has no current design: run `coadapt-lab next-design` or `design add` first"
         )
-    layout = episode_layout(project)
+    layout = project.episode_layout()
     if (adapter.spec.n_obs, adapter.spec.n_act) != (layout.n_obs, layout.n_act):
         raise AdapterError(
             f"adapter spec has {adapter.spec.n_obs} observations and {adapter.spec.n_act} actions: "
@@ -382,7 +332,7 @@ def dry_run_trials(
     row, learner = _mounted(project, adapter)
     scaled = learner.scaled_design(row.id)
     population = learner.acts_with_population(row.id)
-    layout, task = episode_layout(project), project.config.task
+    layout, task = project.episode_layout(), project.config.task
     next_id = project.store.next_episode_id()
     results: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="coadapt-dry-run-") as scratch:

@@ -17,10 +17,12 @@ from typing import Any
 from coadapt_lab.adapters.registry import adapter_name_for, open_adapter
 from coadapt_lab.errors import AdapterError
 from coadapt_lab.fabrication.as_built import record_exported_masses
-from coadapt_lab.fabrication.fabricate import segment_masses, write_parts
+from coadapt_lab.fabrication.export import write_parts
+from coadapt_lab.fabrication.parts import segment_masses
+from coadapt_lab.project.config import episode_budget
 from coadapt_lab.project.directory import Project
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
-from coadapt_lab.propose.schedule import episode_budget, finished_designs
+from coadapt_lab.propose.schedule import finished_designs
 from coadapt_lab.review.recording import episode_recorder, record_proposals, recording_on, refresh_proposals
 from coadapt_lab.trials.ingest import run_trials
 

@@ -1,0 +1,188 @@
+"""`episode template | from-csv | list | quarantine | restore | remove`: the stored episodes and
+the file format of trials recorded on a robot."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+from rich.table import Table
+
+from coadapt_lab.cli.app import (
+    JsonOption,
+    ProjectOption,
+    ReasonOption,
+    WaitOption,
+    episode_app,
+    out,
+    print_json,
+    writing,
+)
+from coadapt_lab.errors import LabError
+
+
+@episode_app.command("template")
+def episode_template(
+    out_path: Annotated[Path, typer.Option("--out", help="File to write (.npz).")] = Path(
+        "episode-template.npz"
+    ),
+    project: ProjectOption = None,
+) -> None:
+    """Write an example episode file (a short scripted walk of the simulated robot) in the
+    current format, to check a recording pipeline against."""
+    from coadapt_lab.project.directory import open_project
+    from coadapt_lab.trials.ingest import write_template
+
+    with open_project(project) as opened:
+        write_template(opened, out_path)
+    out.print(f"wrote {out_path} (format described in docs/episode-format.md)")
+
+
+@episode_app.command("from-csv")
+def episode_from_csv_command(
+    csv_path: Annotated[Path, typer.Argument(help="CSV of a logged trial (docs/episode-csv.md).")],
+    out_path: Annotated[Path, typer.Option("--out", help="Episode file to write (.npz).")],
+    design: Annotated[
+        Optional[int], typer.Option(help="The design it ran on (default: the current design).")
+    ] = None,
+    terminated: Annotated[
+        bool, typer.Option("--terminated", help="The trial ended in a safety stop (no bootstrap after it).")
+    ] = False,
+    project: ProjectOption = None,
+) -> None:
+    """Turn a trial logged as CSV (time, joint positions, targets, base pose) into an episode
+    file on the project's control rate; then ingest-episodes it."""
+    from coadapt_lab.episodes.episode_csv import csv_metadata, episode_from_csv
+    from coadapt_lab.episodes.episode_file import write_episode_file
+    from coadapt_lab.project.directory import open_project
+    from coadapt_lab.robots.model import RobotModel
+
+    with open_project(project) as opened:
+        row = opened.store.design_or_current(design)
+        robot = opened.config.project.robot
+        model = RobotModel(opened.built_design(row), robot)
+        hz = opened.config.sim.control_hz
+        episode = episode_from_csv(csv_path, model, hz, opened.config.task, terminated)
+    write_episode_file(out_path, episode, csv_metadata(robot, row.id, csv_path), hz, with_rewards=False)
+    out.print(f"wrote {out_path}: {episode.n_steps} steps at {hz:g} Hz for {row.label}")
+
+
+KeepNetworksOption = Annotated[
+    bool,
+    typer.Option(
+        "--keep-networks",
+        help="Keep the networks as they are, though trained on the episode (else they are trained again without it).",
+    ),
+]
+
+
+@episode_app.command("list")
+def episode_list(
+    design: Annotated[Optional[int], typer.Option(help="Only this design's episodes.")] = None,
+    quarantined: Annotated[
+        bool, typer.Option("--quarantined", help="The quarantined episodes instead.")
+    ] = False,
+    project: ProjectOption = None,
+    as_json: JsonOption = False,
+) -> None:
+    """List the stored episodes (or the quarantined ones) with their figures."""
+    from coadapt_lab.project.directory import open_project
+
+    with open_project(project) as opened:
+        if quarantined:
+            rows = [r for r in opened.store.quarantined() if design is None or r["design_id"] == design]
+        else:
+            rows = [
+                {
+                    "id": e.id,
+                    "design_id": e.design_id,
+                    "purpose": e.purpose,
+                    "n_steps": e.n_steps,
+                    "return": e.episode_return,
+                    "source": e.source,
+                    "created_at": e.created_at,
+                    "forward_m": e.walk.forward_m if e.walk else None,
+                    "fell": e.fell,
+                }  # fmt: skip
+                for e in opened.store.episode_summaries(design)
+            ]
+    if as_json:
+        print_json(rows)
+        return
+    last = ("quarantined", "quarantine_reason") if quarantined else ("forward_m", "fell")
+    table = Table("episode", "design", "purpose", "steps", "return", "source", *last)
+    for r in rows:
+        tail = [r["quarantined_at"], r["quarantine_reason"] or ""] if quarantined else [
+            "-" if r["forward_m"] is None else f"{r['forward_m']:.3f} m", "FELL" if r["fell"] else ""
+        ]  # fmt: skip
+        table.add_row(
+            f"episode-{r['id']:04d}", f"design-{r['design_id']:04d}", r["purpose"], str(r["n_steps"]),
+            f"{r['return']:.2f}", r["source"], *tail,
+        )  # fmt: skip
+    out.print(table)
+
+
+@episode_app.command("quarantine")
+def episode_quarantine(
+    episode_id: Annotated[int, typer.Argument(help="Episode id (7 for episode-0007).")],
+    reason: ReasonOption = "",
+    keep_networks: KeepNetworksOption = False,
+    project: ProjectOption = None,
+    wait: WaitOption = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Take a bad episode out of training, evaluations and reports; it stays in the database
+    (`episode restore` puts it back)."""
+    from coadapt_lab.trials.quarantine import quarantine
+
+    with writing(project, wait) as opened:
+        change = quarantine(opened, episode_id, reason, keep_networks)
+    _report_change(change, as_json)
+
+
+@episode_app.command("restore")
+def episode_restore(
+    episode_id: Annotated[int, typer.Argument(help="A quarantined episode's id.")],
+    keep_networks: KeepNetworksOption = False,
+    project: ProjectOption = None,
+    wait: WaitOption = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Put a quarantined episode back where it was."""
+    from coadapt_lab.trials.quarantine import restore
+
+    with writing(project, wait) as opened:
+        change = restore(opened, episode_id, keep_networks)
+    _report_change(change, as_json)
+
+
+@episode_app.command("remove")
+def episode_remove(
+    episode_id: Annotated[int, typer.Argument(help="Episode id, stored or quarantined.")],
+    yes: Annotated[
+        bool, typer.Option("--yes", help="Confirm: the episode's data is deleted for good.")
+    ] = False,
+    reason: ReasonOption = "",
+    keep_networks: KeepNetworksOption = False,
+    project: ProjectOption = None,
+    wait: WaitOption = False,
+    as_json: JsonOption = False,
+) -> None:
+    """Delete an episode for good (its arrays and recording); `episode quarantine` keeps it instead."""
+    from coadapt_lab.trials.quarantine import remove
+
+    if not yes:
+        raise LabError(
+            f"episode remove deletes episode-{episode_id:04d} for good: add --yes, or quarantine it instead"
+        )
+    with writing(project, wait) as opened:
+        change = remove(opened, episode_id, reason, keep_networks)
+    _report_change(change, as_json)
+
+
+def _report_change(change: Any, as_json: bool) -> None:
+    if as_json:
+        print_json(change.as_dict())
+    else:
+        out.print(change.describe(), markup=False, soft_wrap=True)

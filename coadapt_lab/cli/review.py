@@ -1,0 +1,71 @@
+"""`view` and `report`: the recordings in rerun and the project report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from coadapt_lab.cli.app import ProjectOption, app, err, out
+from coadapt_lab.errors import LabError
+
+
+@app.command()
+def view(
+    design: Annotated[Optional[int], typer.Option(help="All recorded episodes of this design.")] = None,
+    episode: Annotated[Optional[int], typer.Option(help="One recorded episode.")] = None,
+    proposals: Annotated[bool, typer.Option("--proposals", help="The proposals recording.")] = False,
+    compare: Annotated[
+        Optional[tuple[int, int]],
+        typer.Option(
+            help="Two designs' best evaluations side by side (written to recordings/compare-*.rrd)."
+        ),
+    ] = None,
+    print_only: Annotated[
+        bool, typer.Option("--print", help="Print the viewer command and the files instead of spawning it.")
+    ] = False,
+    project: ProjectOption = None,
+) -> None:
+    """Open the rerun viewer on the project's recordings (no lock needed)."""
+    import shlex
+    import subprocess
+
+    from coadapt_lab.project.directory import open_project
+    from coadapt_lab.review.recording import record_comparison, recordings_to_view, viewer_command
+
+    with open_project(project) as opened:
+        if compare is not None:  # a derived file under recordings/, written without the lock
+            if opened.read_only:
+                raise LabError(f"{opened.root} is read-only: --compare writes its comparison recording there")
+            files = [record_comparison(opened, compare)]
+        else:
+            files = recordings_to_view(opened, design, episode, proposals)
+    command = viewer_command(files)
+    if print_only:
+        out.print(shlex.join(command), markup=False, soft_wrap=True)
+        return
+    try:
+        subprocess.Popen(
+            command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
+    except OSError as exc:
+        raise LabError(f"cannot start the rerun viewer ({exc}); use --print for the command") from None
+    err.print(f"opened {len(files)} recording(s) in the rerun viewer")
+
+
+@app.command()
+def report(
+    out_dir: Annotated[
+        Optional[Path], typer.Option("--out", help="Folder (default: <project>/report).")
+    ] = None,
+    project: ProjectOption = None,
+) -> None:
+    """Write PNG plots (best evaluation per design, learning curves, parameters, design space) and
+    report.md."""
+    from coadapt_lab.project.directory import open_project
+    from coadapt_lab.review.report import write_report
+
+    with open_project(project) as opened:
+        written = write_report(opened, out_dir or opened.root / "report")
+    out.print(f"wrote {len(written)} files to {written[0].parent}; open {written[-1]}", soft_wrap=True)

@@ -1,0 +1,212 @@
+"""The bill of materials of a design's parts: quantities, print and tube cut lists, screws and
+the assembly order, as CSV, Markdown and JSON."""
+
+from __future__ import annotations
+
+import csv
+import io
+from typing import Any
+
+from coadapt_lab.fabrication.parts import Part
+from coadapt_lab.fabrication.template import SegmentTemplate
+from coadapt_lab.robots.model import RobotModel
+
+
+def bill_of_materials(
+    parts: list[Part], template: SegmentTemplate, model: RobotModel, mode: str
+) -> dict[str, Any]:
+    """What a workshop orders and makes for one design: printed parts, tube stock, fasteners,
+    the joint-limit offsets the controller applies, and the assembly order."""
+    printed = [
+        {
+            "file": stem,
+            "part": p.name,
+            "quantity": p.quantity,
+            "material": template.print_material,
+            "infill_percent": template.infill,
+            "orientation": template.orientation,
+            "mass_kg": round(mesh.volume * 1e-9 * template.print_density, 4),
+            "fits_bed": p.fits_bed(template.bed),
+        }
+        for p in parts
+        for stem, mesh in sorted(p.meshes.items())
+    ]
+    stock = [
+        {
+            "part": p.name,
+            "profile": f"{2 * p.geometry.tube_outer:g} x {p.geometry.tube_outer - p.geometry.tube_inner:g} mm round tube",
+            "material": template.tube_material,
+            "cut_length_mm": round(p.cut_length, 2),
+            "quantity": p.quantity,
+        }
+        for p in parts
+        if p.cut_length is not None
+    ]
+    fasteners: dict[tuple[str, float], int] = {}
+    for p in parts:
+        for item, length, count, _ in p.fasteners:
+            fasteners[(item, length)] = fasteners.get((item, length), 0) + count * p.quantity
+    offsets = [
+        {
+            "parameter": parameter.name,
+            "value_rad": value,
+            "joints": [t.element for t in targets],
+            "meaning": "software: the controller shifts these joints' limits by this much; nothing to build",
+        }
+        for parameter, targets, value in zip(
+            model.design.space.parameters, model.design.space.targets, model.design.values
+        )
+        if targets[0].attribute == "offset"
+    ]
+    return {
+        "mode": mode,
+        "segments": [
+            {
+                "part": p.name,
+                "pair": p.pair,
+                "segment": p.segment,
+                "quantity": p.quantity,
+                "links": list(p.links),
+                "ends": list(p.geometry.ends),
+                "centre_to_centre_mm": round(p.centre_to_centre, 2),
+                "overall_length_mm": round(p.overall_length, 2),
+                "mass_kg": round(p.mass, 4),
+            }
+            for p in parts
+        ],
+        "printed": printed,
+        "tube_stock": stock,
+        "tube_stock_total_mm": round(
+            sum((s["cut_length_mm"] + template.kerf) * s["quantity"] for s in stock), 1
+        ),
+        "fasteners": [
+            {"item": item, "length_mm": length or None, "count": count}
+            for (item, length), count in sorted(fasteners.items())
+        ],
+        "joint_limit_offsets": offsets,
+        "interfaces": {i.kind: i.source for i in (template.output, template.housing)},
+        "assembly_order": assembly_order(parts, template, mode),
+    }
+
+
+def assembly_order(parts: list[Part], template: SegmentTemplate, mode: str) -> list[str]:
+    steps = []
+    if mode == "tube":
+        steps.append(f"Cut the tube stock to the cut lengths ({template.kerf:g} mm kerf per cut); deburr.")
+        how = {
+            "set-screw": f"tap each collar's hole and lock the tube with {template.set_screw}",
+            "pin": f"drill the tube through each collar's {template.pin_diameter:g} mm hole and pin it",
+            "glue": "glue the tube in (the bore leaves the adhesive's gap)",
+        }[template.retention]
+        steps.append(f"Push each tube into its proximal and distal ends, to the socket bottoms; {how}.")
+    steps += [
+        f"Bolt each segment's output plate (flat face down) to the output of the actuator that drives it, "
+        f"with {template.output.bolt_count} x {template.output.screw} {template.output.screw_length:g} mm.",
+        f"Bolt each upper segment's distal plate to the housing of the next actuator, with "
+        f"{template.housing.bolt_count} x {template.housing.screw} {template.housing.screw_length:g} mm.",
+        "A right-hand (mirrored) leg takes the same part turned over.",
+        "Set the joint-limit offsets in the controller (software, listed below); then record the "
+        "measured lengths with `coadapt-lab design as-built`.",
+    ]
+    return steps
+
+
+def bom_csv(bom: dict[str, Any]) -> bytes:
+    """One row per item to make or order: kind, item, quantity, length, material, detail."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["kind", "item", "quantity", "length_mm", "material", "detail"])
+    for row in bom["printed"]:
+        writer.writerow(["printed", row["file"], row["quantity"], "", row["material"],
+                         f"{row['infill_percent']}% infill; {row['mass_kg']} kg; fits bed: {'yes' if row['fits_bed'] else 'no'}"])  # fmt: skip
+    for row in bom["tube_stock"]:
+        writer.writerow(
+            ["tube", row["part"], row["quantity"], row["cut_length_mm"], row["material"], row["profile"]]
+        )
+    for row in bom["fasteners"]:
+        writer.writerow(["fastener", row["item"], row["count"], row["length_mm"] or "", "", ""])
+    for row in bom["joint_limit_offsets"]:
+        writer.writerow(
+            [
+                "software",
+                row["parameter"],
+                "",
+                "",
+                "",
+                f"{row['value_rad']:+.4f} rad on {' '.join(row['joints'])}",
+            ]
+        )
+    return buffer.getvalue().encode()
+
+
+def _table(rows: list[dict[str, Any]], columns: list[str]) -> list[str]:
+    def cell(value: Any) -> str:
+        return (
+            " / ".join(map(str, value))
+            if isinstance(value, list)
+            else "yes"
+            if value is True
+            else "no"
+            if value is False
+            else str(value)
+        )
+
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    return lines + ["| " + " | ".join(cell(r[c]) for c in columns) + " |" for r in rows]
+
+
+def bom_md(bom: dict[str, Any], label: str, template: SegmentTemplate) -> bytes:
+    lines = [
+        f"# Parts for {label} ({bom['mode']} mode)",
+        "",
+        "Millimetres. Masses: printed parts from their meshes' volumes, tube from its stock, screws and pins from the template.",
+        "",
+    ]
+    lines += [
+        "## Segments",
+        "",
+        *_table(
+            bom["segments"],
+            ["part", "quantity", "ends", "centre_to_centre_mm", "overall_length_mm", "mass_kg"],
+        ),
+    ]
+    lines += [
+        "",
+        f"## Printed parts ({template.print_material})",
+        "",
+        *_table(bom["printed"], ["file", "quantity", "infill_percent", "mass_kg", "fits_bed"]),
+    ]
+    lines += ["", f"Orientation: {template.orientation}."]
+    if not all(r["fits_bed"] for r in bom["printed"]):
+        lines += [
+            f"Some parts do not fit the {' x '.join(f'{v:g}' for v in template.bed)} mm bed: use `--mode tube`."
+        ]
+    if bom["tube_stock"]:
+        lines += [
+            "",
+            "## Tube stock",
+            "",
+            *_table(bom["tube_stock"], ["part", "profile", "cut_length_mm", "quantity"]),
+        ]
+        lines += [
+            "",
+            f"Order at least {bom['tube_stock_total_mm']:g} mm of {template.tube_material} ({template.kerf:g} mm kerf per cut).",
+        ]
+    lines += ["", "## Fasteners", "", *_table(bom["fasteners"], ["item", "length_mm", "count"])]
+    if bom["joint_limit_offsets"]:
+        lines += ["", "## Joint-limit offsets (software, nothing to build)", ""]
+        lines += _table(bom["joint_limit_offsets"], ["parameter", "value_rad", "joints"])
+    if bom["assembly_problems"]:
+        lines += ["", "## Assembly check: problems", ""] + [
+            f"- {problem}" for problem in bom["assembly_problems"]
+        ]
+    else:
+        lines += [
+            "",
+            "Assembly check: the parts go together standing, clear of the actuators, and neighbouring legs do not meet in the commanded joint ranges (sampled poses).",
+        ]
+    lines += ["", "## Interfaces", ""] + [f"- {kind}: {source}" for kind, source in bom["interfaces"].items()]
+    lines += ["", "## Assembly", ""] + [
+        f"{i}. {step}" for i, step in enumerate(bom["assembly_order"], start=1)
+    ]
+    return ("\n".join(lines) + "\n").encode()
