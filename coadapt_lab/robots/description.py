@@ -2,7 +2,7 @@
 
 The description holds the whole body plan: actuators, materials, links made of primitive parts,
 joints, limb templates instantiated per limb (mirrored where asked), the design parameters and
-what each sets, and the observation layout. `RobotModel` (robot.py) turns it and one design into
+what each sets, and the observation layout. `RobotModel` (model.py) turns it and one design into
 links, joints and inertias; nothing else in the tool needs to know which robot it is. Every
 missing or wrong key is a one-line ConfigError naming the file, the line and the key.
 """
@@ -18,6 +18,7 @@ from typing import Any
 
 from coadapt_lab.errors import ConfigError
 from coadapt_lab.resources import known_robots, read_toml, robot_description_path
+from coadapt_lab.robots.tasks import TASKS
 
 SHAPES = ("box", "cylinder", "sphere", "tube", "capsule")
 CONTROLS = ("position", "torque")  # what an action commands: joint targets, or joint torques
@@ -31,7 +32,7 @@ BASE_OBSERVABLES = {
 DESIGN_ATTRIBUTES = {"length": "links", "offset": "joints"}  # what a design parameter can set
 BASES = ("floating", "planar")
 # how a link's mass is spread: "solid", each part's own; "mjcf-loader", as PyBullet's MJCF loader
-# spreads the paper's bodies (robot.py, mjcf_loader_inertial)
+# spreads the paper's bodies (model.py, mjcf_loader_inertial)
 INERTIALS = ("solid", "mjcf-loader")  # planar: the root moves in the x-z plane only (x, z and pitch)
 UNITS = ("m", "rad", "×")  # × : a factor of a nominal length (the paper's planar tasks)
 
@@ -70,7 +71,7 @@ class PartSpec:
     # design parameter sets as LINK.PART.length)
     length: float | None = None
     # a capsule the MJCF declares by its end points (fromto), which PyBullet's loader spreads its
-    # own way where the inertials are "mjcf-loader"'s (robot.py, mjcf_loader_inertial)
+    # own way where the inertials are "mjcf-loader"'s (model.py, mjcf_loader_inertial)
     mjcf_fromto: bool = False
 
 
@@ -414,8 +415,6 @@ class _Parser:
 
     def _task(self) -> Any:
         """[task]: `kind` (one of coadapt_lab.robots.tasks.TASKS) and the values of its parameters."""
-        from coadapt_lab.robots.tasks import TASKS  # tasks.py reads robot.py, which reads this module
-
         reader = self.top.child(self.top.get("task"), "task")
         kind = reader.text_value("kind")
         if kind not in TASKS:
