@@ -90,6 +90,10 @@ def _output(path: str) -> int:
 
 def run_child(request: dict, out: int, err: int) -> None:
     os.setpgid(0, 0)  # its own process group, so a timeout can kill what it started too
+    # Ctrl-C raises KeyboardInterrupt, as in a `coadapt-lab` run from a terminal, even where the
+    # test run itself was started with SIGINT ignored (a shell's `cmd &` without job control):
+    # Python keeps an inherited SIG_IGN, and the Ctrl-C tests would wait forever
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     os.chdir(request["cwd"])
     os.environ.clear()
     os.environ.update(request["env"])

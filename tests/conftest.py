@@ -191,9 +191,22 @@ class ForkedProcess:
         return self.returncode
 
     def communicate(self, timeout: float | None = None) -> tuple[None, str]:
-        rest = self.stderr.read()  # to the end: the child closed its stderr
+        """The rest of stderr, to its end (the child closed it), and the exit; past `timeout`
+        the child's process group is killed and TimeoutExpired raised, as subprocess does."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        chunks = []
+        while True:
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            if not select.select([self.stderr], [], [], left)[0]:
+                os.killpg(self.pid, signal.SIGKILL)
+                self.wait()
+                raise subprocess.TimeoutExpired(CLI, timeout, None, "".join(chunks))
+            chunk = self.stderr.readline()
+            if not chunk:
+                break
+            chunks.append(chunk)
         self.wait(timeout)
-        return None, rest
+        return None, "".join(chunks)
 
 
 _ZYGOTE: list[_Zygote] = []

@@ -16,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from coadapt_lab.adapters.hebi_daisy import HebiDaisyAdapter, HebiDaisyImitation, module_names
+from coadapt_lab.adapters.joint_calibration import JointCalibration
 from coadapt_lab.adapters.pose_sources import UdpJsonPoseSource, open_pose_source
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
 from coadapt_lab.adapters.rollout import run_episode
@@ -23,6 +24,7 @@ from coadapt_lab.episodes.episode_file import write_episode_file
 from coadapt_lab.errors import AdapterError
 from coadapt_lab.project.config import SimConfig
 from coadapt_lab.project.directory import start_design
+from coadapt_lab.resources import robot_description_path
 from coadapt_lab.robots.tasks import WalkForward
 from coadapt_lab.trials.ingest import import_files
 
@@ -254,9 +256,30 @@ def test_a_dry_run_runs_the_loop_on_the_imitation_group_and_stores_nothing(short
     assert refused.returncode == 2 and "--dry-run and --yes are for trials on an --adapter" in refused.stderr
 
 
-def test_a_joint_calibration_turns_and_shifts_what_the_modules_are_sent_and_read(tmp_path, monkeypatch):
+def test_the_stock_kits_signs_are_sent_by_default():
+    """Without a lab's file the modules get HEBI's kit mounting (hardware/daisy/
+    hebi-kit-calibration.toml, held to HEBI's model in test_hebi_kit.py): on the stand pose a
+    right elbow is sent +1.83 rad, near the kit's own right seed +1.9, not the -1.83 that would
+    drive it 3.7 rad the wrong way."""
+    adapter = imitation()
+    try:
+        run_episode(adapter, lambda obs: np.zeros(18), 0, WalkForward())
+        modules = np.array(adapter.group.get_next_feedback().position)
+    finally:
+        adapter.close()
+    names, stand = adapter.model.joint_names, adapter.model.stand_pose
+    for leg in range(1, 7):
+        elbow, shoulder = names.index(f"leg{leg}/elbow"), names.index(f"leg{leg}/shoulder")
+        right = leg % 2 == 0
+        assert modules[elbow] == pytest.approx(-stand[elbow] if right else stand[elbow])
+        assert modules[shoulder] == pytest.approx(stand[shoulder] if right else -stand[shoulder])
+        assert abs(modules[elbow] - (1.9 if right else -1.9)) < 0.2
+    assert adapter.spec.extra["joint_calibration"].endswith("hardware/daisy/hebi-kit-calibration.toml")
+
+
+def test_a_labs_calibration_turns_and_shifts_the_joints_it_names_over_the_kits(tmp_path, monkeypatch):
     path = tmp_path / "calibration.toml"
-    path.write_text('["leg1/shoulder"]\nsign = -1\n\n["leg2/elbow"]\nzero = 0.1\n')
+    path.write_text('["leg1/shoulder"]\nsign = 1\n\n["leg2/elbow"]\nzero = 0.1\n')
     monkeypatch.setenv("COADAPT_JOINT_CALIBRATION", str(path))
     adapter = imitation()
     try:
@@ -266,14 +289,17 @@ def test_a_joint_calibration_turns_and_shifts_what_the_modules_are_sent_and_read
     finally:
         adapter.close()
     names, stand = adapter.model.joint_names, adapter.model.stand_pose
+    kit = JointCalibration.load(robot_description_path("daisy").parent / "hebi-kit-calibration.toml", names)
     shoulder, elbow = names.index("leg1/shoulder"), names.index("leg2/elbow")
-    assert abs(stand[shoulder]) > 0.1  # the sign shows
-    assert modules[shoulder] == pytest.approx(-stand[shoulder])
-    assert modules[elbow] == pytest.approx(stand[elbow] + 0.1)
+    assert abs(stand[shoulder]) > 0.1 and kit.sign[shoulder] == -1  # the change shows
+    assert modules[shoulder] == pytest.approx(stand[shoulder])  # the lab's sign, over the kit's
+    assert modules[elbow] == pytest.approx(
+        kit.sign[elbow] * stand[elbow] + 0.1
+    )  # the kit's sign, the lab's zero
     others = [i for i in range(18) if i not in (shoulder, elbow)]
-    assert np.allclose(modules[others], stand[others])
+    assert np.allclose(modules[others], kit.to_modules(stand)[others])
     assert np.allclose(observation[:18], stand, atol=1e-6)  # the policy sees the description's frame
-    assert episode.metadata["joint_calibration"] == str(path)
+    assert episode.metadata["joint_calibration"] == f"{path} over {kit.source}"
 
     for text, message in (
         ('["leg1/shoulder"]\nsign = 2\n', "leg1/shoulder.sign = 2: expected 1 or -1"),

@@ -28,11 +28,14 @@ from coadapt_lab.adapters.leg_odometry import LegOdometryPoseSource
 from coadapt_lab.adapters.pose_sources import ENV_VAR, PoseLost, open_pose_source
 from coadapt_lab.errors import AdapterError
 from coadapt_lab.project.config import SimConfig
+from coadapt_lab.resources import robot_description_path
 from coadapt_lab.robots.designs import Design, DesignSpace
 from coadapt_lab.robots.model import RobotModel
 from coadapt_lab.robots.observation import build_observation, euler_from_quaternion
 
 FAMILY = "Daisy"
+# beside robot.toml: how HEBI's stock kit mounts its modules (joint_calibration.py)
+KIT_CALIBRATION = "hebi-kit-calibration.toml"
 FEEDBACK_HZ = 200.0  # HEBI's Daisy controller
 COMMAND_LIFETIME_MS = 500  # modules stop acting on a command this old (they go limp)
 SOFT_START_S = 3.0  # to the stand pose before each trial
@@ -94,7 +97,9 @@ class HebiDaisyAdapter:
         self.config = sim or SimConfig()
         self.model = RobotModel(DesignSpace.for_robot(robot).original(), robot)
         self.names = module_names(self.model)
-        self.calibration = calibration or JointCalibration.from_environment(self.model.joint_names)
+        self.calibration = calibration or JointCalibration.from_environment(
+            self.model.joint_names, robot_description_path(robot).parent / KIT_CALIBRATION
+        )
         self.soft_start_s, self.tilt_limit_rad = soft_start_s, tilt_limit_rad
         self.group = self._imitation_group() if self.imitation else self._discover(lookup_timeout_s)
         self.group.feedback_frequency = FEEDBACK_HZ

@@ -1,6 +1,8 @@
-"""Per-joint sign and zero of a robot's modules (docs/hebi-daisy.md): a module mounted unlike
-the robot description (turned over, or with its zero elsewhere) is corrected here, not in the
-description, which the simulation shares. COADAPT_JOINT_CALIBRATION=FILE.toml:
+"""Per-joint sign and zero of a robot's modules (docs/hebi-daisy.md): how each module turns
+against the robot description's joint, corrected here, not in the description, which the
+simulation shares. A robot ships its stock mounting as a default file (the hebi-daisy adapter:
+hardware/daisy/hebi-kit-calibration.toml, HEBI's kit); COADAPT_JOINT_CALIBRATION=FILE.toml
+changes the joints it lists, for modules mounted otherwise, and keeps the default's for the rest:
 
     ["leg2/shoulder"]
     sign = -1      # the module turns the other way round
@@ -31,24 +33,34 @@ class JointCalibration:
     source: str = "none"  # the file it came from
 
     @classmethod
-    def from_environment(cls, joint_names: list[str]) -> JointCalibration:
+    def from_environment(cls, joint_names: list[str], default: Path | None = None) -> JointCalibration:
+        """The robot's `default` file (its stock mounting), with COADAPT_JOINT_CALIBRATION's
+        entries over it."""
+        base = cls.load(default, joint_names) if default else cls.identity(len(joint_names))
         path = os.environ.get(ENV_VAR)
-        return cls.load(Path(path), joint_names) if path else cls.identity(len(joint_names))
+        if not path:
+            return base
+        lab = cls.load(Path(path), joint_names, base)
+        return cls(lab.sign, lab.zero, f"{path} over {base.source}" if default else str(path))
 
     @classmethod
     def identity(cls, n: int) -> JointCalibration:
         return cls(np.ones(n), np.zeros(n))
 
     @classmethod
-    def load(cls, path: Path, joint_names: list[str]) -> JointCalibration:
-        """The file's corrections; every error is one line naming the file and the key."""
+    def load(
+        cls, path: Path, joint_names: list[str], base: JointCalibration | None = None
+    ) -> JointCalibration:
+        """The file's corrections over `base` (identity: every joint sign 1, zero 0); every error
+        is one line naming the file and the key."""
         try:
             raw = tomllib.loads(path.read_text(encoding="utf-8"))
         except OSError as exc:
             raise AdapterError(f"{ENV_VAR}={path}: cannot read ({exc.strerror})") from None
         except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
             raise AdapterError(f"{path}: invalid TOML: {exc}") from None
-        sign, zero = np.ones(len(joint_names)), np.zeros(len(joint_names))
+        base = base or cls.identity(len(joint_names))
+        sign, zero = base.sign.copy(), base.zero.copy()
         for joint, table in raw.items():
             if joint not in joint_names or not isinstance(table, dict):
                 raise AdapterError(
@@ -58,10 +70,10 @@ class JointCalibration:
             if unknown:
                 raise AdapterError(f"{path}: {joint}.{sorted(unknown)[0]}: expected only sign and zero")
             index = joint_names.index(joint)
-            value = table.get("sign", 1)
+            value = table.get("sign", int(sign[index]))
             if value not in (1, -1) or isinstance(value, bool):
                 raise AdapterError(f"{path}: {joint}.sign = {value!r}: expected 1 or -1")
-            offset = table.get("zero", 0.0)
+            offset = table.get("zero", float(zero[index]))
             if isinstance(offset, bool) or not isinstance(offset, (int, float)) or not math.isfinite(offset):
                 raise AdapterError(f"{path}: {joint}.zero = {offset!r}: expected a finite angle in rad")
             sign[index], zero[index] = value, float(offset)
