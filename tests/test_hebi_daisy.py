@@ -252,6 +252,12 @@ def test_a_dry_run_runs_the_loop_on_the_imitation_group_and_stores_nothing(short
     assert all(t["policy"] == "population" for t in report["trials"])
     assert (short_trials.root / "coadapt.db").read_bytes() == before
     assert "Before the first trial" not in result.stderr  # a dry run moves no robot
+    # what the robot would ask and be sent first, readable before it is powered
+    assert "as proposed" in report["checklist"][0] and any("e-stop" in item for item in report["checklist"])
+    commands = {c["joint"]: c for c in report["first_commands"]}
+    assert len(commands) == 18 and commands["leg2/elbow"]["module"] == "L2_J3_elbow"
+    assert commands["leg2/elbow"]["module_rad"] == pytest.approx(-commands["leg2/elbow"]["target_rad"])
+    assert commands["leg1/elbow"]["module_rad"] == pytest.approx(commands["leg1/elbow"]["target_rad"])
     refused = trials_on(short_trials, "tests/data/none.npz", "--dry-run")
     assert refused.returncode == 2 and "--dry-run and --yes are for trials on an --adapter" in refused.stderr
 

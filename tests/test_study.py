@@ -82,7 +82,7 @@ def kill_when_a_member_is_half_way(study):
     assert started, "no member stored an episode in time"
     os.killpg(run.pid, signal.SIGKILL)
     run.wait()
-    wait_until_no_member_is_locked(study)
+    kill_what_holds_a_members_lock(study)
     kept = {}
     for member in study.members:
         with Project(member.path) as project:
@@ -90,16 +90,21 @@ def kill_when_a_member_is_half_way(study):
     return kept
 
 
-def wait_until_no_member_is_locked(study, timeout=60.0):
-    """Ray's workers die with their raylet, a moment after the driver's group: seconds on a busy
-    CI machine. Until then a worker still holds its member's lock (and `study run` rightly
-    refuses to start beside it)."""
+def kill_what_holds_a_members_lock(study, timeout=30.0):
+    """Ray's workers die with their raylet, some seconds after the driver's group (up to a minute
+    on a busy 2-core machine), and until then a worker holds its member's lock, beside which
+    `study run` rightly refuses to start. The workers are killed here as the group was: the test
+    is of the resume, not of how fast Ray cleans up."""
     deadline = time.monotonic() + timeout
     for member in study.members:
         with Project(member.path) as project:
-            while project.locked_by():
-                assert time.monotonic() < deadline, f"a killed run's Ray worker still holds {member.name}"
-                time.sleep(0.2)
+            while (holder := project.locked_by()) is not None:
+                assert time.monotonic() < deadline, f"{member.name} stays locked by {holder}"
+                try:
+                    os.kill(int(holder), signal.SIGKILL)
+                except (ValueError, ProcessLookupError):
+                    pass  # gone already, or the lock file not yet rewritten
+                time.sleep(0.1)
 
 
 def make_q_seed1_fail(study):

@@ -173,6 +173,18 @@ class HebiDaisyAdapter:
         """The design on the robot (as built): its joint limits and stand pose."""
         self.model = RobotModel(design, self.model.robot)
 
+    def first_commands(self) -> list[dict[str, Any]]:
+        """Where the soft start before a trial takes each joint: the mounted design's stand pose,
+        in the description's frame and as each module is sent it (its own sign and zero), for a
+        lab to read before the robot is powered (`ingest-episodes --dry-run`)."""
+        modules = self.calibration.to_modules(self.model.stand_pose)
+        return [
+            {"joint": name, "module": module, "target_rad": float(target), "module_rad": float(sent)}
+            for name, module, target, sent in zip(
+                self.model.joint_names, self.names, self.model.stand_pose, modules
+            )
+        ]
+
     def reset(self, seed: int) -> tuple[np.ndarray, dict[str, Any]]:
         """A soft start to the stand pose (seed unused: a real start is what it is)."""
         positions = self._reading_before_trial()[0]

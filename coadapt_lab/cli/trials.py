@@ -157,10 +157,14 @@ def _dry_run(opened: Any, adapter_name: str, n: int, as_json: bool) -> None:
     from coadapt_lab.adapters.registry import adapter_class, open_adapter
     from coadapt_lab.trials.ingest import dry_run_trials
 
-    stand_in = getattr(adapter_class(adapter_name), "dry_run_adapter", adapter_name)
+    real = adapter_class(adapter_name)
+    stand_in = getattr(real, "dry_run_adapter", adapter_name)
     adapter = open_adapter(stand_in, opened.config.project.robot, opened.config.sim)
+    preview = _robot_preview(opened, real, adapter)
     if not as_json:
         err.print(f"dry run of {adapter_name} on {stand_in}: nothing is stored or trained", markup=False)
+        for line in preview["lines"]:
+            err.print(line, markup=False, soft_wrap=True)
 
     def show(result: dict[str, Any]) -> None:
         if as_json:
@@ -180,9 +184,38 @@ def _dry_run(opened: Any, adapter_name: str, n: int, as_json: bool) -> None:
     finally:
         adapter.close()
     if as_json:
-        print_json({"adapter": stand_in, "stored": False, "trials": results})
+        print_json(
+            {"adapter": stand_in, "stored": False, "trials": results}
+            | {key: preview[key] for key in ("checklist", "first_commands")}
+        )
     else:
         out.print(f"dry run: {len(results)} trial{'s' * (len(results) != 1)} on {stand_in}, nothing stored")
+
+
+def _robot_preview(opened: Any, real: Any, stand_in: Any) -> dict[str, Any]:
+    """What the robot would ask and be sent first, shown by a dry run before it is powered: the
+    pre-trial checklist of the current design, and the soft start's end point per joint in each
+    module's own sign (where the adapter says)."""
+    from coadapt_lab.trials.checklist import checklist
+
+    row = opened.store.current_design()
+    items = checklist(opened, row, real) if row is not None and hasattr(real, "checklist") else []
+    mounted = opened.design_space.from_mapping(row.effective_params) if row is not None else None
+    commands = []
+    if mounted is not None and hasattr(stand_in, "first_commands"):
+        stand_in.mount(mounted)
+        commands = stand_in.first_commands()
+    lines = []
+    if items:
+        lines.append(f"on the robot, the first trial of {row.label} asks first:")
+        lines += [f"  [ ] {item}" for item in items]
+    if commands:
+        lines.append("then the soft start sends each module to (rad; joint = the description's frame):")
+        lines += [
+            f"  {c['joint']:<14} joint {c['target_rad']:+.3f}  module {c['module']} {c['module_rad']:+.3f}"
+            for c in commands
+        ]
+    return {"checklist": items, "first_commands": commands, "lines": lines}
 
 
 def _confirm_checklist(opened: Any, adapter: Any, adapter_name: str, yes: bool) -> None:
