@@ -176,7 +176,10 @@ class RobotModel:
         # links' lengths, and capsule parts' (LINK.PART) that a design parameter sets
         self.lengths = {e: v for (e, attribute), v in settings.items() if attribute == "length"}
         offsets = {e: v for (e, attribute), v in settings.items() if attribute == "offset"}
-        self._root_rotations = self._rotations_in_root()
+        # what the MJCF loader's spread needs (mjcf_loader_inertial); a solid robot skips it
+        self._root_rotations = (
+            self._rotations_in_root() if self.description.inertials == "mjcf-loader" else {}
+        )
         self.links = [self._link(spec) for spec in self.description.links]
         self.joints = [
             Joint(
@@ -247,7 +250,7 @@ class RobotModel:
         segment_scale = self._segment_scale(spec, length)
         shapes: list[Shape] = []
         masses: list[tuple[float, np.ndarray, np.ndarray]] = []
-        to_root = self._root_rotations[spec.name]
+        to_root = self._root_rotations.get(spec.name)
         bounding_boxes = []  # (centre, half extents) of each capsule, in the root's axes
         mjcf_com: np.ndarray | None = None  # the link's mass, in its frame (mjcf_loader_inertial)
         for part in spec.parts:
@@ -256,6 +259,8 @@ class RobotModel:
                 capsule_shapes, capsule_masses = _capsule(part, own)
                 shapes += capsule_shapes if part.visible or part.collides else []
                 masses += capsule_masses
+                if to_root is None:
+                    continue
                 axes = rpy_matrix(part.rpy)  # the capsule's, in the link frame: its x is the axis
                 centre = np.asarray(part.origin) + 0.5 * own * axes[:, 0]
                 radius = part.size[0]
@@ -272,7 +277,7 @@ class RobotModel:
                 size = (part.size[0], length) if part.shape == "tube" else part.size
                 kind = "cylinder" if part.shape == "tube" else part.shape
                 shapes.append(Shape(kind, origin, size, part.rpy, collides=part.collides))
-        if self.description.inertials == "mjcf-loader":  # capsules only (robot_description)
+        if to_root is not None:  # the MJCF loader's spread: capsules only (robots/description.py)
             mass = sum(m for m, _, _ in masses)
             com = np.zeros(3) if mjcf_com is None else mjcf_com
             inertial = mjcf_loader_inertial(mass, bounding_boxes, to_root, com)
