@@ -82,7 +82,7 @@ def kill_when_a_member_is_half_way(study):
     assert started, "no member stored an episode in time"
     os.killpg(run.pid, signal.SIGKILL)
     run.wait()
-    kill_what_holds_a_members_lock(study)
+    kill_the_rest_of_the_run(study, run.pid)
     kept = {}
     for member in study.members:
         with Project(member.path) as project:
@@ -90,21 +90,38 @@ def kill_when_a_member_is_half_way(study):
     return kept
 
 
-def kill_what_holds_a_members_lock(study, timeout=30.0):
+def session_processes(session: int) -> list[int]:
+    """PIDs of the live processes of a session (its leader's PID): what a run started and every
+    process those started, Ray's raylet and workers included, unless one left the session."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                fields = open(f"/proc/{entry}/stat").read().rpartition(")")[2].split()
+            except OSError:
+                continue  # gone meanwhile
+            if int(fields[3]) == session and fields[0] != "Z":  # the session id; not a zombie
+                found.append(int(entry))
+    return found
+
+
+def kill_the_rest_of_the_run(study, session: int, timeout=30.0):
     """Ray's workers die with their raylet, some seconds after the driver's group (up to a minute
-    on a busy 2-core machine), and until then a worker holds its member's lock, beside which
-    `study run` rightly refuses to start. The workers are killed here as the group was: the test
-    is of the resume, not of how fast Ray cleans up."""
+    on a busy 2-core machine); until then a worker may take its member's lock again, beside which
+    `study run` rightly refuses to start. The whole session of the killed run is killed here, as
+    a machine's crash would take it: the test is of the resume, not of how fast Ray cleans up."""
     deadline = time.monotonic() + timeout
-    for member in study.members:
+    while pids := session_processes(session):
+        assert time.monotonic() < deadline, f"processes of the killed run live on: {pids}"
+        for pid in pids:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        time.sleep(0.1)
+    for member in study.members:  # a worker outside the session (none expected) still shows here
         with Project(member.path) as project:
-            while (holder := project.locked_by()) is not None:
-                assert time.monotonic() < deadline, f"{member.name} stays locked by {holder}"
-                try:
-                    os.kill(int(holder), signal.SIGKILL)
-                except (ValueError, ProcessLookupError):
-                    pass  # gone already, or the lock file not yet rewritten
-                time.sleep(0.1)
+            assert project.locked_by() is None, f"{member.name} is still locked"
 
 
 def make_q_seed1_fail(study):
