@@ -8,6 +8,7 @@ import threading
 import time
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -315,3 +316,80 @@ def test_a_labs_calibration_turns_and_shifts_the_joints_it_names_over_the_kits(t
         path.write_text(text)
         with pytest.raises(AdapterError, match=message):
             imitation()
+
+
+class ModuleAgainstAnObstacle:
+    """HEBI's imitation group with one module stopped part way: it reads no further than
+    `stop_at` (module rad, coming from below) and, if `pushes`, bears its whole effort limit."""
+
+    def __init__(self, group, index, stop_at, limit, pushes):
+        self.group, self.index, self.stop_at, self.limit, self.pushes = group, index, stop_at, limit, pushes
+
+    def __setattr__(self, name, value):
+        if name in ("feedback_frequency", "command_lifetime"):
+            setattr(self.group, name, value)
+        else:
+            super().__setattr__(name, value)
+
+    def send_command(self, command):
+        self.group.send_command(command)
+
+    def get_next_feedback(self, timeout_ms=None, reuse_fbk=None):
+        feedback = self.group.get_next_feedback(timeout_ms=timeout_ms)
+        position, effort = np.array(feedback.position), np.zeros(len(feedback.position))
+        if position[self.index] > self.stop_at:
+            position[self.index] = self.stop_at
+            effort[self.index] = self.limit if self.pushes else 0.0
+        return SimpleNamespace(
+            position=position, velocity=np.zeros_like(position), effort=effort,
+            orientation=np.array(feedback.orientation),
+        )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "pushes, message",
+    [
+        (True, r"leg2/elbow \(L2_J3_elbow\) pushes \d+\.\d N m, 100% of its \d+\.\d N m limit"),
+        (False, r"leg2/elbow \(L2_J3_elbow\) is 0\.\d\d rad from its command \(the limit is 0\.3 rad\)"),
+    ],
+    ids=["effort", "tracking"],
+)
+def test_a_soft_start_that_meets_an_obstacle_stops_and_names_the_joint(pushes, message):
+    """The right elbow from 0 (leg straight out) towards its stand pose (module +1.83 rad) meets
+    something at module 0.8 rad: the soft start stops there, says which joint, clears the
+    commands, and starts no trial."""
+    adapter = imitation(soft_start_speed=5.0)
+    try:
+        elbow = adapter.model.joint_names.index("leg2/elbow")
+        limit = adapter.model.effort_limits[elbow]
+        adapter.group = ModuleAgainstAnObstacle(adapter.group, elbow, 0.8, limit, pushes)
+        command = adapter.hebi.GroupCommand(18)
+        command.position = np.zeros(18)
+        adapter.group.send_command(command)  # the legs straight out, where a lab left them
+        with pytest.raises(AdapterError, match=f"soft start stopped after .* s: {message}") as stopped:
+            adapter.reset(0)
+        assert "coadapt-lab jog checks it); the commands are cleared" in str(stopped.value)
+        sent = np.array(adapter.sent)
+        assert abs(sent[-1, elbow]) < 1.2  # it stopped near the obstacle, not at the stand pose
+        assert np.isnan(adapter.group.group.get_next_feedback().position).all()  # cleared
+        with pytest.raises(AdapterError, match="before reset"):
+            adapter.step(np.zeros(18))
+    finally:
+        adapter.close()
+
+
+def test_the_soft_start_ramps_from_the_measured_pose_no_faster_than_its_speed():
+    adapter = imitation(soft_start_speed=8.0)
+    try:
+        command = adapter.hebi.GroupCommand(18)
+        command.position = np.zeros(18)
+        adapter.group.send_command(command)
+        adapter.reset(0)
+        sent = np.array(adapter.sent)
+    finally:
+        adapter.close()
+    assert np.abs(sent[0]).max() < 0.01  # it begins where the modules are
+    np.testing.assert_allclose(sent[-1], adapter.model.stand_pose)
+    assert np.abs(np.diff(sent, axis=0)).max() <= 8.0 / 200 + 1e-9
+    # 1.83 rad at a top speed of 8 rad/s on a cosine ramp: pi/2 * 1.83 / 8 = 0.36 s at 200 Hz
+    assert len(sent) == pytest.approx(0.36 * 200, abs=2)

@@ -3,8 +3,9 @@
 body pose from a pose source (adapters/pose_sources.py).
 
 Actions map to joint targets through the same robot model as the simulation (the design's
-limits and stand pose), observations are built by the same code (observation.py). Safety: a soft
-start to the stand pose before each trial; targets clipped to the joint limits and moved no
+limits and stand pose), observations are built by the same code (observation.py). Safety: a slow soft
+start to the stand pose before each trial that stops on a joint it cannot move (an effort near
+the module's limit, or the joint left behind its command), naming it; targets clipped to the joint limits and moved no
 faster than each joint's top speed; the modules' efforts limited to the actuators' outputs;
 a lost pose, a module that stops answering or a tilt past the limit stops the trial at once
 (commands cleared, the episode stored truncated with the reason, as Ctrl-C does).
@@ -38,7 +39,12 @@ FAMILY = "Daisy"
 KIT_CALIBRATION = "hebi-kit-calibration.toml"
 FEEDBACK_HZ = 200.0  # HEBI's Daisy controller
 COMMAND_LIFETIME_MS = 500  # modules stop acting on a command this old (they go limp)
-SOFT_START_S = 3.0  # to the stand pose before each trial
+SOFT_START_S = 3.0  # to the stand pose before each trial, at the least
+SOFT_START_SPEED = 0.4  # rad/s: no joint moves faster in the soft start, slow enough to follow
+# the soft start stops when a module pushes this share of its effort limit (it meets something it
+# cannot move) or a joint falls this far behind its command
+SOFT_START_EFFORT_SHARE = 0.9
+SOFT_START_TRACKING_RAD = 0.3
 TILT_LIMIT_RAD = math.radians(40)  # roll or pitch past this stops the trial
 FEEDBACK_TIMEOUT_MS = 100  # no feedback for this long: a module dropped out
 
@@ -88,6 +94,7 @@ class HebiDaisyAdapter:
         pose_source: Any = None,
         lookup_timeout_s: float = 5.0,
         soft_start_s: float = SOFT_START_S,
+        soft_start_speed: float = SOFT_START_SPEED,
         tilt_limit_rad: float = TILT_LIMIT_RAD,
         calibration: JointCalibration | None = None,
     ):
@@ -100,7 +107,8 @@ class HebiDaisyAdapter:
         self.calibration = calibration or JointCalibration.from_environment(
             self.model.joint_names, robot_description_path(robot).parent / KIT_CALIBRATION
         )
-        self.soft_start_s, self.tilt_limit_rad = soft_start_s, tilt_limit_rad
+        self.soft_start_s, self.soft_start_speed = soft_start_s, soft_start_speed
+        self.tilt_limit_rad = tilt_limit_rad
         self.group = self._imitation_group() if self.imitation else self._discover(lookup_timeout_s)
         self.group.feedback_frequency = FEEDBACK_HZ
         self.group.command_lifetime = COMMAND_LIFETIME_MS
@@ -187,14 +195,7 @@ class HebiDaisyAdapter:
 
     def reset(self, seed: int) -> tuple[np.ndarray, dict[str, Any]]:
         """A soft start to the stand pose (seed unused: a real start is what it is)."""
-        positions = self._reading_before_trial()[0]
-        start = np.where(np.isfinite(positions), positions, self.model.stand_pose)
-        n_ticks = max(1, int(self.soft_start_s * FEEDBACK_HZ))
-        self.sent = []
-        for tick in range(1, n_ticks + 1):
-            blend = 0.5 - 0.5 * math.cos(math.pi * tick / n_ticks)
-            self._send(start + blend * (self.model.stand_pose - start))
-            self._read()
+        self._soft_start()
         self._targets = self.model.stand_pose.copy()
         self.pose_source.begin_trial(self.model)
         reading = self._reading_before_trial()
@@ -210,6 +211,64 @@ class HebiDaisyAdapter:
         self._ready = True
         self._deadline = time.monotonic()
         return self._observe(*reading, pose)
+
+    def _soft_start(self) -> None:
+        self.sent = []
+        self.move_to(self.model.stand_pose, "soft start", self.soft_start_s)
+
+    def move_to(
+        self, goal: np.ndarray, what: str, at_least_s: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """From the measured pose to `goal` (description frame) on a cosine ramp no faster than
+        the soft start's speed; a joint that cannot follow stops it (AdapterError naming the
+        joint, commands cleared). Returns the last reading's positions and efforts."""
+        positions = self._reading_before_trial()[0]
+        start = np.where(np.isfinite(positions), positions, goal)
+        travel = float(np.abs(goal - start).max())
+        # a cosine ramp's top speed is pi/2 times its mean
+        duration = max(at_least_s, math.pi / 2 * travel / self.soft_start_speed)
+        n_ticks = max(1, round(duration * FEEDBACK_HZ))
+        for tick in range(1, n_ticks + 1):
+            blend = 0.5 - 0.5 * math.cos(math.pi * tick / n_ticks)
+            target = start + blend * (goal - start)
+            self._send(target)
+            reading = self._read()
+            if reading[0] is None:
+                self._clear()
+                raise AdapterError(
+                    f"{what} stopped: no feedback from the modules for {FEEDBACK_TIMEOUT_MS} ms "
+                    "(a module dropped out); the commands are cleared"
+                )
+            problem = self._joint_that_cannot_follow(target, reading[0], reading[2])
+            if problem:
+                self._clear()
+                raise AdapterError(
+                    f"{what} stopped after {tick / FEEDBACK_HZ:.1f} of {duration:.1f} s: {problem} "
+                    "(an obstacle in its way, or a module turning the other way: "
+                    "coadapt-lab jog checks it); the commands are cleared"
+                )
+        return reading[0], reading[2]
+
+    def _joint_that_cannot_follow(
+        self, target: np.ndarray, positions: np.ndarray, efforts: np.ndarray
+    ) -> str | None:
+        """Which joint, if any, pushes near its effort limit or lags its command, and how much."""
+        limits = self.model.effort_limits
+        share = np.nan_to_num(np.abs(efforts)) / limits
+        behind = np.nan_to_num(np.abs(positions - target))
+        joint = int(np.argmax(share))
+        if share[joint] >= SOFT_START_EFFORT_SHARE:
+            return (
+                f"{self.model.joint_names[joint]} ({self.names[joint]}) pushes {abs(efforts[joint]):.1f} N m, "
+                f"{share[joint]:.0%} of its {limits[joint]:.1f} N m limit"
+            )
+        joint = int(np.argmax(behind))
+        if behind[joint] > SOFT_START_TRACKING_RAD:
+            return (
+                f"{self.model.joint_names[joint]} ({self.names[joint]}) is {behind[joint]:.2f} rad from "
+                f"its command (the limit is {SOFT_START_TRACKING_RAD} rad)"
+            )
+        return None
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         if not self._ready:
