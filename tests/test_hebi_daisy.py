@@ -234,6 +234,8 @@ def test_a_designs_first_trial_on_a_robot_waits_for_its_checklist(short_trials):
     assert "Before the first trial of design-0001 on bench-daisy" in confirmed.stderr
     for item in ("carries design-0001 as proposed", "area around the robot is clear", "e-stop is at hand"):
         assert item in confirmed.stderr
+    # no mocap, no IMU on the imitation group: the checklist says the tilt stop is not live
+    assert "NOT a tilt: the pose source leg-odometry measures no orientation" in confirmed.stderr
     assert short_trials.store.counts()[1][0] == 1
     assert any(e["command"] == "checklist" for e in short_trials.store.events())
 
@@ -393,3 +395,65 @@ def test_the_soft_start_ramps_from_the_measured_pose_no_faster_than_its_speed():
     assert np.abs(np.diff(sent, axis=0)).max() <= 8.0 / 200 + 1e-9
     # 1.83 rad at a top speed of 8 rad/s on a cosine ramp: pi/2 * 1.83 / 8 = 0.36 s at 200 Hz
     assert len(sent) == pytest.approx(0.36 * 200, abs=2)
+
+
+class ModulesWithImus:
+    """HEBI's imitation group whose base modules report an IMU orientation (w x y z):
+    `orientation_at(t)` seconds after the group was made."""
+
+    def __init__(self, group, base_modules, orientation_at):
+        self.group, self.base_modules, self.orientation_at = group, base_modules, orientation_at
+        self.started = time.monotonic()
+
+    def __setattr__(self, name, value):
+        if name in ("feedback_frequency", "command_lifetime"):
+            setattr(self.group, name, value)
+        else:
+            super().__setattr__(name, value)
+
+    def send_command(self, command):
+        self.group.send_command(command)
+
+    def get_next_feedback(self, timeout_ms=None, reuse_fbk=None):
+        feedback = self.group.get_next_feedback(timeout_ms=timeout_ms)
+        orientation = np.full((18, 4), np.nan)
+        orientation[self.base_modules] = self.orientation_at(time.monotonic() - self.started)
+        position = np.array(feedback.position)
+        return SimpleNamespace(
+            position=position, velocity=np.zeros(18), effort=np.zeros(18), orientation=orientation
+        )
+
+
+class ImitationWithImus(HebiDaisyImitation):
+    orientation_at = None
+
+    def _imitation_group(self):
+        return ModulesWithImus(super()._imitation_group(), [0, 3, 6, 9, 12, 15], self.orientation_at)
+
+
+def test_the_tilt_stop_reads_the_base_imus_when_the_pose_source_has_no_orientation():
+    """leg-odometry:level says nothing of tilt; the base modules' IMUs do, and stop the trial.
+    Without them (the plain imitation group) the checklist says the tilt stop is not live."""
+    level = imitation(pose_source=open_pose_source("leg-odometry:level"))
+    try:
+        assert not level.has_imu and "NOT a tilt" in level.live_stops()
+    finally:
+        level.close()
+
+    tilted = np.array([np.cos(0.45), np.sin(0.45), 0.0, 0.0])  # 52 deg about x, w x y z
+    ImitationWithImus.orientation_at = staticmethod(
+        lambda t: np.array([1.0, 0, 0, 0]) if t < 0.4 else tilted
+    )
+    adapter = ImitationWithImus(
+        sim=SimConfig(control_hz=20.0, episode_steps=40), soft_start_s=0.05,
+        pose_source=open_pose_source("leg-odometry:level"),
+    )  # fmt: skip
+    try:
+        assert adapter.has_imu
+        assert "a tilt past 40 deg (from the base modules' IMUs)" in adapter.live_stops()
+        episode, interrupted = run_episode(adapter, lambda obs: np.zeros(18), 0, WalkForward())
+    finally:
+        adapter.close()
+    assert interrupted and 0 < episode.n_steps < 40
+    assert episode.metadata["stop_reason"] == "tilt 52 deg past the 40 deg limit (the base modules' IMUs)"
+    assert np.allclose(episode.base_poses[:, 3:], [0, 0, 0, 1])  # the pose source never saw it

@@ -8,7 +8,9 @@ start to the stand pose before each trial that stops on a joint it cannot move (
 the module's limit, or the joint left behind its command), naming it; targets clipped to the joint limits and moved no
 faster than each joint's top speed; the modules' efforts limited to the actuators' outputs;
 a lost pose, a module that stops answering or a tilt past the limit stops the trial at once
-(commands cleared, the episode stored truncated with the reason, as Ctrl-C does).
+(commands cleared, the episode stored truncated with the reason, as Ctrl-C does). The tilt comes
+from the pose source where it measures one and from the base modules' IMUs where they report,
+whichever is larger; `live_stops()` says which stops hold on this robot.
 
 `hebi-daisy-imitation` runs the same loop against HEBI's own offline stand-in for the modules
 (`hebi.util.create_imitation_group`: positions follow commands): a dry run without a robot.
@@ -24,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from coadapt_lab.adapters.base import AdapterSpec
+from coadapt_lab.adapters.chassis_imu import ChassisImu, reports_orientation
 from coadapt_lab.adapters.joint_calibration import JointCalibration
 from coadapt_lab.adapters.leg_odometry import LegOdometryPoseSource
 from coadapt_lab.adapters.pose_sources import ENV_VAR, PoseLost, open_pose_source
@@ -135,6 +138,9 @@ class HebiDaisyAdapter:
         self._command = self.hebi.GroupCommand(n)
         self._feedback = self.hebi.GroupFeedback(n)
         self._limit_efforts()
+        self._imu = ChassisImu(self.model.base_joints)
+        self._orientations: np.ndarray | None = None
+        self.has_imu = self._base_modules_report_orientation()
         self.pose_source.start()
         self._ready = False
         self._targets = self.model.stand_pose.copy()
@@ -176,6 +182,30 @@ class HebiDaisyAdapter:
         self.group.send_command(self._command)
         self._command.clear()
 
+    def _base_modules_report_orientation(self) -> bool:
+        feedback = self.group.get_next_feedback(timeout_ms=FEEDBACK_TIMEOUT_MS, reuse_fbk=self._feedback)
+        return feedback is not None and reports_orientation(
+            np.array(feedback.orientation), self.model.base_joints
+        )
+
+    def live_stops(self) -> str:
+        """Which safety stops hold with this pose source and these modules, for the checklist."""
+        limit = f"{math.degrees(self.tilt_limit_rad):.0f} deg"
+        tilt = [
+            f"the pose source {self.pose_source.name}" if self.pose_source.measures_orientation else "",
+            "the base modules' IMUs" if self.has_imu else "",
+        ]
+        tilt_line = (
+            f"a tilt past {limit} (from {' and '.join(t for t in tilt if t)})"
+            if any(tilt)
+            else f"NOT a tilt: the pose source {self.pose_source.name} measures no orientation and the "
+            "base modules report no IMU, so watch for a fall and stop it yourself"
+        )
+        return (
+            f"the trial stops by itself on a lost pose, a module that stops answering, and {tilt_line}; "
+            "the e-stop is the stop for everything else"
+        )
+
     # the trial loop ------------------------------------------------------------------------
     def mount(self, design: Design) -> None:
         """The design on the robot (as built): its joint limits and stand pose."""
@@ -199,6 +229,8 @@ class HebiDaisyAdapter:
         self._targets = self.model.stand_pose.copy()
         self.pose_source.begin_trial(self.model)
         reading = self._reading_before_trial()
+        self._imu.begin()
+        self._imu.rotation(self._orientations)  # the reference: the body stands level here
         try:
             pose = self.pose_source.pose()
         except PoseLost as exc:
@@ -299,9 +331,8 @@ class HebiDaisyAdapter:
             pose = self.pose_source.pose()
         except PoseLost as exc:
             pose, stop = self._previous_pose, stop or f"pose source {self.pose_source.name} lost: {exc}"
-        roll, pitch, _ = euler_from_quaternion(pose[3:])
-        if stop is None and max(abs(roll), abs(pitch)) > self.tilt_limit_rad:
-            stop = f"tilt {math.degrees(max(abs(roll), abs(pitch))):.0f} deg past the {math.degrees(self.tilt_limit_rad):.0f} deg limit"
+        if stop is None:
+            stop = self._tilt_stop(pose)
         if stop is not None:
             self._clear()
             self._ready = False
@@ -313,6 +344,25 @@ class HebiDaisyAdapter:
         observation, info = self._observe(positions, velocities, efforts, pose)
         info.update(n_clipped=n_clipped, stop=stop, commanded=self._targets.copy())
         return observation, info
+
+    def _tilt_stop(self, pose: np.ndarray) -> str | None:
+        """The larger tilt of the pose source's and the base IMUs' (each where it measures one),
+        as a stop reason when it is past the limit."""
+        tilts = {}
+        if self.pose_source.measures_orientation:
+            tilts[f"pose source {self.pose_source.name}"] = pose[3:]
+        imu = self._imu.rotation(self._orientations) if self.has_imu else None
+        if imu is not None:
+            tilts["the base modules' IMUs"] = imu
+        for source, orientation in tilts.items():
+            roll, pitch, _ = euler_from_quaternion(orientation)
+            tilt = max(abs(roll), abs(pitch))
+            if tilt > self.tilt_limit_rad:
+                return (
+                    f"tilt {math.degrees(tilt):.0f} deg past the {math.degrees(self.tilt_limit_rad):.0f} "
+                    f"deg limit ({source})"
+                )
+        return None
 
     def _observe(
         self, positions: Any, velocities: Any, efforts: Any, pose: np.ndarray
@@ -352,7 +402,8 @@ class HebiDaisyAdapter:
         positions, velocities, efforts = self.calibration.from_modules(
             np.array(feedback.position), np.array(feedback.velocity), np.array(feedback.effort)
         )
-        self.pose_source.feed(np.nan_to_num(positions), efforts, np.array(feedback.orientation))
+        self._orientations = np.array(feedback.orientation)
+        self.pose_source.feed(np.nan_to_num(positions), efforts, self._orientations)
         return positions, velocities, efforts
 
     def _reading_before_trial(self) -> tuple[Any, Any, Any]:

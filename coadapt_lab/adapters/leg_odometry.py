@@ -1,10 +1,9 @@
 """The body pose without motion capture (docs/hebi-daisy.md): stance-leg odometry with the base
 modules' IMUs, the pose source `leg-odometry`.
 
-- Orientation: each base module's housing is fixed to the chassis, so its IMU turns with the
-  body; the body's rotation since the trial began is the mean of the base modules' rotations
-  since then. The robot must stand level at each trial's start (the reference), and yaw drifts
-  with the IMUs' gyros.
+- Orientation: the chassis's rotation since the trial began, from the base modules' IMUs
+  (chassis_imu.py). The robot must stand level at each trial's start (the reference), and yaw
+  drifts with the IMUs' gyros.
 - Position: a planted foot does not move, so between two readings the body moves by minus the
   motion of its planted feet (in the world's axes). Planted: among the feet within STANCE_BAND_M
   of the lowest, the largest group that moved alike (within AGREE_M; ties to the group bearing
@@ -25,6 +24,7 @@ import time
 
 import numpy as np
 
+from coadapt_lab.adapters.chassis_imu import ChassisImu
 from coadapt_lab.adapters.pose_sources import PoseLost, PoseSource
 from coadapt_lab.errors import AdapterError
 from coadapt_lab.robots.model import RobotModel
@@ -33,24 +33,6 @@ from coadapt_lab.robots.rotations import quat_to_matrix
 STANCE_BAND_M = 0.015  # feet this close to the lowest one may be planted
 AGREE_M = 0.002  # planted feet move alike, to this, between two readings
 TIMEOUT_S = 0.25  # no reading for this long: the pose is lost
-
-
-def _multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of x y z w quaternions."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
-def _conjugate(q: np.ndarray) -> np.ndarray:
-    return np.array([-q[0], -q[1], -q[2], q[3]])
 
 
 class LegOdometryPoseSource(PoseSource):
@@ -62,9 +44,9 @@ class LegOdometryPoseSource(PoseSource):
                 f"COADAPT_POSE_SOURCE=leg-odometry:{argument}: expected leg-odometry or leg-odometry:level"
             )
         self.level = argument == "level"
+        self.measures_orientation = not self.level
         self._model: RobotModel | None = None
-        self._base_modules: list[int] = []
-        self._imu_start: np.ndarray | None = None  # (n_base, 4) x y z w at the trial's start
+        self._imu = ChassisImu([])
         self._feet: np.ndarray | None = None  # (n_feet, 3) relative to the body, world axes
         self._low = np.zeros(0, dtype=bool)
         self._position = np.zeros(3)
@@ -75,11 +57,12 @@ class LegOdometryPoseSource(PoseSource):
     def begin_trial(self, model: RobotModel) -> None:
         """The trial's start is the origin, level, heading +x."""
         self._model = model
-        self._base_modules = [model.limb_joints(i)[0] for i in range(len(model.limbs))]
+        self._imu = ChassisImu(model.base_joints)
         self._limb_of_joint = np.zeros((len(model.limbs), model.n_joints))  # 1 where a joint is the limb's
         for limb in range(len(model.limbs)):
             self._limb_of_joint[limb, model.limb_joints(limb)] = 1.0
-        self._imu_start, self._feet = None, None
+        self._imu.begin()
+        self._feet = None
         self._position = np.zeros(3)
         self._orientation = np.array([0.0, 0.0, 0.0, 1.0])
         self._lost = "no feedback read yet"
@@ -88,7 +71,7 @@ class LegOdometryPoseSource(PoseSource):
         if self._model is None:
             return
         if not self.level:
-            orientation = self._imu_rotation(orientations)
+            orientation = self._imu.rotation(orientations)
             if orientation is None:
                 self._lost = "the base modules report no orientation (IMU)"
                 return
@@ -116,21 +99,6 @@ class LegOdometryPoseSource(PoseSource):
         sizes, loads = alike.sum(axis=1), alike @ load[low]
         best = np.lexsort((-loads, -sizes))[0]
         return low[alike[best]]
-
-    def _imu_rotation(self, orientations: np.ndarray | None) -> np.ndarray | None:
-        """The body's rotation since the trial began (x y z w), or None without IMU readings."""
-        if orientations is None:
-            return None
-        wxyz = np.asarray(orientations, dtype=float)[self._base_modules]
-        if not np.all(np.isfinite(wxyz)) or np.any(np.linalg.norm(wxyz, axis=1) < 0.5):
-            return None
-        now = np.roll(wxyz, -1, axis=1)  # x y z w
-        if self._imu_start is None:
-            self._imu_start = now
-        turned = np.array([_multiply(q, _conjugate(q0)) for q, q0 in zip(now, self._imu_start)])
-        turned *= np.sign(turned @ turned[0])[:, None]  # q and -q are one rotation: align before averaging
-        mean = turned.mean(axis=0)
-        return mean / np.linalg.norm(mean)
 
     def pose(self) -> np.ndarray:
         if self._lost is not None:

@@ -42,6 +42,7 @@ class PoseSource:
     feedback reading, at 200 Hz); the others ignore them."""
 
     name = ""
+    measures_orientation = True  # its poses carry the body's tilt (the tilt stop reads it)
 
     def start(self) -> None:
         pass

@@ -468,6 +468,11 @@ class RobotModel:
         return [j for j, joint in enumerate(self.joints) if joint.name.startswith(prefix)]
 
     @property
+    def base_joints(self) -> list[int]:
+        """Each limb's first joint: its module's housing is fixed to the chassis."""
+        return [self.limb_joints(limb)[0] for limb in range(len(self.limbs))]
+
+    @property
     def foot_radius(self) -> float:
         return max(radius for _, _, radius in self.contact_points.values())
 

@@ -29,7 +29,11 @@ def checklist(project: Project, row: DesignRow, adapter: Any) -> list[str]:
         else f"the robot carries {row.label} as proposed ({values}); if it was built otherwise, "
         f"record it first: coadapt-lab design as-built {row.id} --param NAME=VALUE"
     )
-    return [mounted, *getattr(adapter, "checklist", ())]
+    items = [mounted, *getattr(adapter, "checklist", ())]
+    live_stops = getattr(adapter, "live_stops", None)
+    if callable(live_stops) and not isinstance(adapter, type):  # an open robot knows its stops
+        items.append(f"you know what stops a trial: {live_stops()}")
+    return items
 
 
 def confirmed(project: Project, row: DesignRow, adapter_name: str) -> bool:
