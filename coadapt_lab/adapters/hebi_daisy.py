@@ -248,9 +248,12 @@ class HebiDaisyAdapter:
         self.sent = []
         self.move_to(self.model.stand_pose, "soft start", self.soft_start_s)
 
-    def move_to(
-        self, goal: np.ndarray, what: str, at_least_s: float = 0.0
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def measured(self) -> tuple[np.ndarray, np.ndarray]:
+        """The joints' positions and efforts now, in the description's frame (NaN where unread)."""
+        positions, _, efforts = self._reading_before_trial()
+        return positions, efforts
+
+    def move_to(self, goal: np.ndarray, what: str, at_least_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """From the measured pose to `goal` (description frame) on a cosine ramp no faster than
         the soft start's speed; a joint that cannot follow stops it (AdapterError naming the
         joint, commands cleared). Returns the last reading's positions and efforts."""

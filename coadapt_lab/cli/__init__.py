@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "proposals",
     "parts",
     "trials",
+    "jog",
     "review",
     "policy",
     "design",

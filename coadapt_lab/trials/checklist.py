@@ -10,6 +10,8 @@ from typing import Any
 
 from coadapt_lab.project.directory import Project
 from coadapt_lab.project.store import DesignRow
+from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.trials.jog import can_jog, jogged_limbs
 
 COMMAND = "checklist"
 
@@ -30,6 +32,17 @@ def checklist(project: Project, row: DesignRow, adapter: Any) -> list[str]:
         f"record it first: coadapt-lab design as-built {row.id} --param NAME=VALUE"
     )
     items = [mounted, *getattr(adapter, "checklist", ())]
+    if can_jog(adapter):
+        model = RobotModel(design, project.config.project.robot)
+        done, left = jogged_limbs(project, row, model)
+        items.append(
+            f"every joint was jogged on {row.label} and turned the way the description says "
+            + (
+                f"(not yet: {', '.join(left)}: coadapt-lab jog {left[0]} --adapter ...)"
+                if left
+                else f"(done: {', '.join(done)})"
+            )
+        )
     live_stops = getattr(adapter, "live_stops", None)
     if callable(live_stops) and not isinstance(adapter, type):  # an open robot knows its stops
         items.append(f"you know what stops a trial: {live_stops()}")
