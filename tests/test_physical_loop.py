@@ -11,6 +11,7 @@ import pytest
 from conftest import assert_user_error, configure, run_cli
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
+from coadapt_lab.errors import LabError
 from coadapt_lab.episodes.episode_file import read_episode_file, write_episode_file
 from coadapt_lab.project.directory import init_project, open_project, start_design
 from coadapt_lab.robots.model import RobotModel
@@ -331,3 +332,54 @@ def test_fix_on_a_reused_proposal_is_not_silently_ignored(tmp_path):
         run_cli("next-design", "-p", str(root), "--fix", "front_upper=0.2"),
         "design-0001 is still the proposal", "front_upper", "--replace",
     )  # fmt: skip
+
+
+def test_a_lab_imports_its_own_evaluations_and_stopped_trials_from_csv(lab, tmp_path):
+    """`from-csv --purpose eval` makes a deterministic evaluation (it ranks the design; nothing
+    trains on it); `--truncated REASON` a trial stopped early, with its reason, as the adapter's
+    own trials are stored; `--terminated` a fall. The contradictions are refused."""
+    root, episode = lab
+    with open_project(root) as project:
+        model = RobotModel(project.design_space.original())
+    logged = _csv_of(tmp_path / "trial.csv", episode, model, 20.0)
+    cut_short = tmp_path / "cut.csv"  # the same trial, stopped after 6 steps
+    cut_short.write_text("\n".join(logged.read_text().splitlines()[:8]) + "\n")
+
+    def from_csv(name, *options, csv_file=logged):
+        out = str(tmp_path / name)
+        return run_cli("episode", "from-csv", str(csv_file), "--out", out, "-p", str(root), *options)
+
+    assert from_csv("eval.npz", "--purpose", "eval").returncode == 0
+    stopping = ("--truncated", "e-stop: a leg caught the cable")
+    assert from_csv("stopped.npz", *stopping, csv_file=cut_short).returncode == 0
+    imported = run_cli(
+        "ingest-episodes",
+        str(tmp_path / "eval.npz"),
+        str(tmp_path / "stopped.npz"),
+        "-p",
+        str(root),
+        "--json",
+    )
+    assert imported.returncode == 0, imported.stderr
+    assert json.loads(imported.stdout)["trained_rounds"] == 1  # the training trial only
+    with open_project(root) as project:
+        evaluation, stopped = project.store.episode_summaries()
+        assert (evaluation.purpose, stopped.purpose) == ("eval", "train")
+        assert not stopped.terminated
+        assert project.store.episode(stopped.id).metadata["stop_reason"] == "e-stop: a leg caught the cable"
+        status = json.loads(run_cli("status", "-p", str(root), "--json").stdout)
+    best = status["designs"][0]["best_evaluation"]  # what ranks the design: the imported evaluation
+    assert best["episode_id"] == evaluation.id and best["return"] == pytest.approx(
+        evaluation.episode_return, abs=1e-3
+    )
+
+    assert from_csv("x.npz", "--terminated", "--truncated", "fell").returncode == 2
+    assert from_csv("x.npz", "--purpose", "test").returncode == 2
+    assert_user_error(
+        from_csv("x.npz", "--purpose", "eval", "--truncated", "e-stop"), "an evaluation stopped early"
+    )
+    assert not (tmp_path / "x.npz").exists()
+    bad = _write(tmp_path / "bad-purpose.npz", episode, purpose="test")
+    with open_project(root) as project:
+        with pytest.raises(LabError, match=r"metadata.purpose = 'test': expected 'train' or 'eval'"):
+            read_episode_file(bad, project.episode_layout(), project.config.task)

@@ -47,24 +47,59 @@ def episode_from_csv_command(
         Optional[int], typer.Option(help="The design it ran on (default: the current design).")
     ] = None,
     terminated: Annotated[
-        bool, typer.Option("--terminated", help="The trial ended in a safety stop (no bootstrap after it).")
+        bool,
+        typer.Option(
+            "--terminated", help="The robot fell or flipped: the task failed (no bootstrap after it)."
+        ),
     ] = False,
+    truncated: Annotated[
+        Optional[str],
+        typer.Option(
+            "--truncated",
+            metavar="REASON",
+            help="Stopped early (a safety stop, by hand), and why; kept in the metadata.",
+        ),
+    ] = None,
+    purpose: Annotated[
+        str,
+        typer.Option(help="train, or eval: a deterministic evaluation (it ranks designs; not trained on)."),
+    ] = "train",
     project: ProjectOption = None,
 ) -> None:
     """Turn a trial logged as CSV (time, joint positions, targets, base pose) into an episode
-    file on the project's control rate; then ingest-episodes it."""
+    file on the project's control rate; then ingest-episodes it. Without --terminated or
+    --truncated the trial ran to its time limit."""
     from coadapt_lab.episodes.episode_csv import csv_metadata, episode_from_csv
-    from coadapt_lab.episodes.episode_file import write_episode_file
+    from coadapt_lab.episodes.episode_file import PURPOSES, write_episode_file
     from coadapt_lab.project.directory import open_project
     from coadapt_lab.robots.model import RobotModel
 
+    if purpose not in PURPOSES:
+        raise typer.BadParameter(
+            f"{purpose!r}: expected one of {', '.join(PURPOSES)}", param_hint="--purpose"
+        )
+    if terminated and truncated is not None:
+        raise typer.BadParameter(
+            "a trial either failed (--terminated) or was stopped (--truncated), not both"
+        )
+    if truncated is not None and not truncated.strip():
+        raise typer.BadParameter(
+            "expected the reason it was stopped, e.g. 'e-stop: a leg caught the cable'",
+            param_hint="--truncated",
+        )
+    if purpose == "eval" and truncated is not None:
+        raise LabError(
+            "an evaluation stopped early would rank the design unfairly: import it as a training trial "
+            "(--purpose train) or evaluate again"
+        )
     with open_project(project) as opened:
         row = opened.store.design_or_current(design)
         robot = opened.config.project.robot
         model = RobotModel(opened.built_design(row), robot)
         hz = opened.config.sim.control_hz
         episode = episode_from_csv(csv_path, model, hz, opened.config.task, terminated)
-    write_episode_file(out_path, episode, csv_metadata(robot, row.id, csv_path), hz, with_rewards=False)
+    metadata = csv_metadata(robot, row.id, csv_path, purpose, truncated)
+    write_episode_file(out_path, episode, metadata, hz, with_rewards=False)
     out.print(f"wrote {out_path}: {episode.n_steps} steps at {hz:g} Hz for {row.label}")
 
 

@@ -124,5 +124,12 @@ def episode_from_csv(
     )
 
 
-def csv_metadata(robot: str, design_id: int, path: Path) -> dict[str, Any]:
-    return {"robot": robot, "design_id": design_id, "adapter": f"csv ({path.name})"}
+def csv_metadata(
+    robot: str, design_id: int, path: Path, purpose: str = "train", stop_reason: str | None = None
+) -> dict[str, Any]:
+    """The episode file's metadata: where it came from, its purpose and, for a trial stopped early
+    (a safety stop, by hand), why: as the adapter's own trials record it."""
+    metadata = {"robot": robot, "design_id": design_id, "adapter": f"csv ({path.name})", "purpose": purpose}
+    if stop_reason is not None:
+        metadata |= {"interrupted": True, "stop_reason": stop_reason}
+    return metadata

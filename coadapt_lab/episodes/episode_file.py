@@ -35,6 +35,7 @@ MAX_METADATA_BYTES = 64 * 1024
 MAX_METADATA_DEPTH = 16
 MAX_CONTROL_HZ = 10_000.0
 MAX_DESIGN_ID = 2**31 - 1
+PURPOSES = ("train", "eval")  # metadata.purpose: a training trial, or a deterministic evaluation
 QUATERNION_SLACK = 1e-3  # |q| may differ from 1 by this (float32 rounding, a tracker's noise)
 MAX_POSITION_M = 1e4  # a base further than 10 km from the origin is a unit error
 MAX_REWARD = 1e4  # per step: the tasks pay about 1 (docs/task.md); more would swamp the critic
@@ -153,6 +154,7 @@ def read_episode_file(path: Path, layout: EpisodeLayout, task: Task, rate: str =
         truncated=truncated,
         base_poses=None if base_poses is None else base_poses.astype(np.float32),
         source=f"file:{path.name}",
+        purpose=metadata.get("purpose", "train"),
         metadata={**metadata, "control_hz": control_hz, "file": path.name},
     )
     if not math.isclose(control_hz, layout.control_hz, rel_tol=1e-9):
@@ -334,6 +336,11 @@ def _metadata(array: np.ndarray, layout: EpisodeLayout, fail: Any) -> dict[str, 
         )
     ):
         raise fail("metadata.design: expected an object of parameter names to values in SI units")
+    purpose = metadata.get("purpose", "train")
+    if purpose not in PURPOSES:
+        raise fail(
+            f"metadata.purpose = {str(purpose)[:24]!r}: expected 'train' or 'eval' (a deterministic evaluation)"
+        )
     return metadata
 
 

@@ -123,7 +123,7 @@ def import_files(
         report.imported.append((str(path), episode_id))
         if on_stored:
             on_stored(episode_id, design_id, parsed.episode)
-        if train:
+        if train and parsed.episode.purpose == "train":  # an evaluation stays out of the buffers
             try:
                 if learner is None:
                     from coadapt_lab.learn.learner import Learner
