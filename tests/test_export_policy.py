@@ -71,8 +71,9 @@ def _expected(root: Path, design_id: int, observations: np.ndarray, population: 
 
 @pytest.mark.filterwarnings("ignore:`torch.jit.load` is deprecated")
 def test_the_exported_policy_reproduces_the_torch_policy_and_limits_each_step(trained, tmp_path):
-    sidecar = _export(trained, tmp_path / "policy.onnx", "--design", "1")
+    sidecar = _export(trained, tmp_path / "policy.onnx", "--design", "1")  # past its first trial
     assert sidecar["policy"] == "individual" and sidecar["trained"] and sidecar["control_hz"] == 20.0
+    assert sidecar["next_trial"]["policy"] == "individual" and sidecar["next_trial"]["number"] == 3
     assert len(sidecar["inputs"][0]["layout"]) == 43 and sidecar["output"]["unit"] == "rad"
     observations = np.random.default_rng(0).normal(size=(64, 43)).astype(np.float32)
     expected = _expected(trained, 1, observations, population=False)
@@ -95,10 +96,28 @@ def test_the_exported_policy_reproduces_the_torch_policy_and_limits_each_step(tr
 
 
 def test_a_design_without_episodes_gets_the_population_policy_and_not_an_individual_one(trained, tmp_path):
-    refused = run_cli("export-policy", "--out", str(tmp_path / "x.onnx"), "-p", str(trained), "--design", "2")
+    refused = run_cli(
+        "export-policy",
+        "--out",
+        str(tmp_path / "x.onnx"),
+        "-p",
+        str(trained),
+        "--design",
+        "2",
+        "--individual",
+    )
     assert refused.returncode == 1 and "--population" in refused.stderr
-    sidecar = _export(trained, tmp_path / "pop.onnx", "--design", "2", "--population")
+    chosen = run_cli(
+        "export-policy", "--out", str(tmp_path / "pop.onnx"), "-p", str(trained), "--design", "2"
+    )
+    assert chosen.returncode == 0, chosen.stderr
+    assert (
+        "the deterministic population policy of design-0002; the one its next training trial uses"
+        in chosen.stdout
+    )
+    sidecar = json.loads((tmp_path / "pop.onnx.json").read_text())
     assert sidecar["policy"] == "population" and sidecar["design_id"] == 2 and sidecar["trained"]
+    assert sidecar["next_trial"] == {"number": 1, "policy": "population", "population_policy_episodes": 1}
     assert sidecar["design"]["front_upper"] == 0.2
     observations = np.random.default_rng(1).normal(size=(16, 43)).astype(np.float32)
     expected = _expected(trained, 2, observations, population=True)
@@ -113,6 +132,42 @@ def test_a_design_without_episodes_gets_the_population_policy_and_not_an_individ
     )
     units = {entry["name"]: entry["unit"] for entry in sidecar["inputs"][0]["layout"]}
     assert units["leg1/base/velocity"] == "rad/s" and units["base/height"] == "m"
+
+
+def test_the_stochastic_export_draws_as_the_learner_does_from_the_noise_it_is_fed(trained, tmp_path):
+    """--stochastic: a third input, standard normal noise from the sidecar's seed; zero noise is
+    the deterministic policy, other noise the actor's squashed Gaussian draw."""
+    from coadapt_lab.learn.networks import SquashedGaussian
+
+    sidecar = _export(trained, tmp_path / "explore.onnx", "--design", "1", "--stochastic", "--seed", "7")
+    assert (
+        sidecar["stochastic"]
+        and sidecar["inputs"][2]["name"] == "noise"
+        and sidecar["inputs"][2]["seed"] == 7
+    )
+    assert "numpy.random.default_rng(7).standard_normal(18)" in sidecar["inputs"][2]["meaning"]
+    session = onnxruntime.InferenceSession(str(tmp_path / "explore.onnx"))
+    observations = np.random.default_rng(2).normal(size=(8, 43)).astype(np.float32)
+    expected = _expected(trained, 1, observations, population=False)
+    far = expected.astype(np.float32)  # previous targets where nothing is cut
+    (calm,) = session.run(
+        None, {"observation": observations, "previous_targets": far, "noise": np.zeros((8, 18), np.float32)}
+    )
+    np.testing.assert_allclose(calm, expected, atol=1e-5)
+    noise = np.random.default_rng(7).standard_normal((8, 18)).astype(np.float32)
+    with open_project(trained) as project:
+        learner = Learner.open(project)
+        x = torch.from_numpy(np.hstack([observations, np.tile(learner.scaled_design(1), (8, 1))]))
+        with torch.no_grad():
+            actions = SquashedGaussian(
+                *learner.agent.individual.actor.head(x), torch.from_numpy(noise)
+            ).action.numpy()
+        model = RobotModel(project.design_space.from_mapping(project.store.design(1).params))
+    drawn = np.array([model.action_to_positions(a) for a in actions])
+    (explored,) = session.run(None, {"observation": observations, "previous_targets": far, "noise": noise})
+    step = np.array([j["max_step_rad"] for j in sidecar["joints"]])
+    np.testing.assert_allclose(explored, np.clip(drawn, far - step, far + step), atol=1e-5)
+    assert np.abs(explored - calm).max() > 1e-3  # the noise does move the targets
 
 
 @settings(max_examples=40, deadline=None)

@@ -11,8 +11,8 @@ import pytest
 from conftest import assert_user_error, configure, run_cli
 
 from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
-from coadapt_lab.errors import LabError
 from coadapt_lab.episodes.episode_file import read_episode_file, write_episode_file
+from coadapt_lab.errors import LabError
 from coadapt_lab.project.directory import init_project, open_project, start_design
 from coadapt_lab.robots.model import RobotModel
 from coadapt_lab.trials.ingest import run_trials

@@ -23,17 +23,42 @@ def export_policy_command(
             help="The population policy for the design (its first trials; no episodes needed).",
         ),
     ] = False,
+    individual: Annotated[
+        bool, typer.Option("--individual", help="The design's own policy (after its first trials).")
+    ] = False,
+    stochastic: Annotated[
+        bool,
+        typer.Option(
+            "--stochastic", help="Explore as the learner's training trials do: the controller feeds noise."
+        ),
+    ] = False,
+    seed: Annotated[int, typer.Option(min=0, help="The noise's seed, with --stochastic.")] = 0,
     project: ProjectOption = None,
 ) -> None:
-    """Write a design's deterministic policy for the robot's controller (rate-limited targets;
-    the JSON beside it says how to run it)."""
+    """Write the policy a design's next trial should use (the population policy for its first
+    trials, then its own; --population or --individual to choose) for the robot's controller:
+    rate-limited targets, deterministic unless --stochastic; the JSON beside it says how to run it."""
     from coadapt_lab.learn.export_policy import export_design_policy
     from coadapt_lab.project.directory import open_project
 
+    if population and individual:
+        raise typer.BadParameter("give --population or --individual, not both")
+    choice = "population" if population else "individual" if individual else "next"
     with open_project(project) as opened:
-        sidecar = export_design_policy(opened, design, fmt, out_path, population)
-    if not json.loads(sidecar.read_text())["trained"]:
+        sidecar = export_design_policy(opened, design, fmt, out_path, choice, seed if stochastic else None)
+    described = json.loads(sidecar.read_text())
+    if not described["trained"]:
         err.print(
             "warning: no networks are trained yet: this is the untrained policy the first trials start from"
         )
-    out.print(f"wrote {out_path} and {sidecar}")
+    nxt = described["next_trial"]
+    which = f"the {'stochastic' if stochastic else 'deterministic'} {described['policy']} policy"
+    advice = (
+        "the one its next training trial uses"
+        if nxt["policy"] == described["policy"]
+        else f"its next training trial uses the {nxt['policy']} policy"
+    )
+    out.print(
+        f"wrote {out_path} and {sidecar}: {which} of design-{described['design_id']:04d}; {advice} "
+        f"(trial {nxt['number']}; the first {nxt['population_policy_episodes']} use the population policy)"
+    )

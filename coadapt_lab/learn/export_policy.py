@@ -1,7 +1,10 @@
-"""`export-policy`: the deterministic individual policy of a design as a file for the robot's
-controller (ONNX or TorchScript). The design input and the action scaling are built in: the
-file maps the robot's observation vector to joint position targets in radians. A JSON file
-next to it documents the observation layout, the outputs and where the policy came from."""
+"""`export-policy`: a design's policy as a file for the robot's controller (ONNX or
+TorchScript): by default the one its next trial should use (the population policy for a design's
+first `schedule.population_policy_episodes` trials, then its individual policy), deterministic,
+or stochastic as the learner's own trials explore (the controller feeds the noise, from a seed).
+The design input and the action scaling are built in: the file maps the robot's observation
+vector to joint position targets in radians. A JSON file next to it documents the inputs, the
+outputs and where the policy came from."""
 
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ from torch import nn
 from coadapt_lab.errors import LabError
 from coadapt_lab.files import atomic_write_bytes
 from coadapt_lab.learn.input_scaling import InputScaling, input_scaling
-from coadapt_lab.learn.networks import Actor
+from coadapt_lab.learn.networks import Actor, SquashedGaussian
 from coadapt_lab.robots.description import BASE_OBSERVABLES
 from coadapt_lab.robots.model import RobotModel
 
@@ -57,11 +60,27 @@ class DeployedPolicy(nn.Module):
         self.register_buffer("max_step", torch.as_tensor(max_steps(model, control_hz), dtype=torch.float32))
 
     def forward(self, observation: torch.Tensor, previous_targets: torch.Tensor) -> torch.Tensor:
+        return self._targets(self.actor.deterministic(self._network_input(observation)), previous_targets)
+
+    def _network_input(self, observation: torch.Tensor) -> torch.Tensor:
         seen = (observation - self.obs_offset) * self.obs_scale
-        x = torch.cat([seen, self.design.expand(observation.shape[0], -1)], dim=1)
-        action = self.actor.deterministic(x)
+        return torch.cat([seen, self.design.expand(observation.shape[0], -1)], dim=1)
+
+    def _targets(self, action: torch.Tensor, previous_targets: torch.Tensor) -> torch.Tensor:
         wanted = self.stand + torch.where(action >= 0, action * self.up, action * self.down)
         return torch.clamp(wanted, previous_targets - self.max_step, previous_targets + self.max_step)
+
+
+class StochasticDeployedPolicy(DeployedPolicy):
+    """(observation, previous_targets, noise (B, n_joints) standard normal) -> joint targets: one
+    draw of the policy's squashed Gaussian, as the learner's training trials act. The controller
+    supplies the noise, so a seed reproduces a trial on any runtime."""
+
+    def forward(  # type: ignore[override]
+        self, observation: torch.Tensor, previous_targets: torch.Tensor, noise: torch.Tensor
+    ) -> torch.Tensor:
+        mean, raw_log_std = self.actor.head(self._network_input(observation))
+        return self._targets(SquashedGaussian(mean, raw_log_std, noise).action, previous_targets)
 
 
 def max_steps(model: RobotModel, control_hz: float) -> np.ndarray:
@@ -77,7 +96,10 @@ def export_policy(
         raise LabError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
     if out.is_dir():
         raise LabError(f"--out {out}: is a directory; expected a file name")
-    example = (torch.zeros(1, n_obs), policy.stand[None].clone())
+    example: tuple[torch.Tensor, ...] = (torch.zeros(1, n_obs), policy.stand[None].clone())
+    inputs = ["observation", "previous_targets"]
+    if isinstance(policy, StochasticDeployedPolicy):
+        example, inputs = (*example, torch.zeros_like(policy.stand)[None]), [*inputs, "noise"]
     buffer = io.BytesIO()
     with torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the TorchScript-based exporters announce their successors
@@ -87,11 +109,9 @@ def export_policy(
                 example,
                 buffer,
                 dynamo=False,
-                input_names=["observation", "previous_targets"],
+                input_names=inputs,
                 output_names=["joint_targets"],
-                dynamic_axes={
-                    name: {0: "batch"} for name in ("observation", "previous_targets", "joint_targets")
-                },
+                dynamic_axes={name: {0: "batch"} for name in (*inputs, "joint_targets")},
             )
         else:
             torch.jit.save(torch.jit.trace(policy, example), buffer)
@@ -101,13 +121,24 @@ def export_policy(
     return sidecar
 
 
+CHOICES = ("next", "population", "individual")
+
+
 def export_design_policy(
-    project: Any, design_id: int | None, fmt: str, out: Path, population: bool = False
+    project: Any,
+    design_id: int | None,
+    fmt: str,
+    out: Path,
+    choice: str = "next",
+    noise_seed: int | None = None,
 ) -> Path:
-    """Export a design's individual policy (its newest checkpoint), or with `population` the
-    design-conditioned population policy for it (the newest checkpoint of any design; before any
-    training, the untrained one the project's first trials start from): the controller of a new
-    prototype's first trials."""
+    """Export a design's policy: `choice` "next" is the one its next trial should use, as the
+    learner's own trials would (the population policy for its first population_policy_episodes
+    trials or while it has no individual policy, then the individual one); "population" is the
+    design-conditioned population policy (the newest checkpoint of any design; before any
+    training, the untrained one the first trials start from); "individual" the design's own (its
+    newest checkpoint). With `noise_seed` the policy is stochastic (StochasticDeployedPolicy) and
+    the sidecar says how to draw the noise from the seed."""
     from coadapt_lab.learn.agent import CoadaptationAgent
     from coadapt_lab.learn.checkpoints import load_latest
 
@@ -118,8 +149,13 @@ def export_design_policy(
             "exported policy commands a robot's joint position targets"
         )
     row = store.design_or_current(design_id)
-    found = load_latest(store, project.networks_dir, None if population else row.id)
-    if found is None and not population:
+    trials_so_far = store.counts().get(row.id, (0, 0, None))[0]
+    individual = load_latest(store, project.networks_dir, row.id)
+    first_trials = config.schedule.population_policy_episodes
+    if choice == "next":
+        choice = "population" if trials_so_far < first_trials or individual is None else "individual"
+    found = load_latest(store, project.networks_dir, None) if choice == "population" else individual
+    if found is None and choice == "individual":
         raise LabError(
             f"{row.label} has no trained policy yet: ingest episodes for it first, or export the "
             "population policy for its first trials (--population)"
@@ -135,24 +171,47 @@ def export_design_policy(
         agent.load_state_dict(found[1])
     design = project.built_design(row)
     model = RobotModel(design, config.project.robot)
-    actor = (agent.population if population else agent.individual).actor
+    actor = (agent.population if choice == "population" else agent.individual).actor
     control_hz = config.sim.control_hz
-    policy = DeployedPolicy(actor, space.to_unit(design.vector), model, control_hz, scaling)
-    description = _sidecar(model, layout.n_obs, control_hz) | {
+    kind = DeployedPolicy if noise_seed is None else StochasticDeployedPolicy
+    policy = kind(actor, space.to_unit(design.vector), model, control_hz, scaling)
+    on_population = trials_so_far < first_trials
+    description = _sidecar(model, layout.n_obs, control_hz, noise_seed) | {
         "format": fmt,
-        "policy": "population" if population else "individual",
+        "policy": choice,
+        "stochastic": noise_seed is not None,
         "trained": found is not None,
         "design_id": row.id,
         "design": row.effective_params,
         "as_built": row.as_built is not None,
         "checkpoint": found[0]["path"] if found else None,
+        # what the learner's own schedule runs next on this design (DESIGN.md §4)
+        "next_trial": {
+            "number": trials_so_far + 1,
+            "policy": "population" if on_population or individual is None else "individual",
+            "population_policy_episodes": first_trials,
+        },
     }
     return export_policy(policy, layout.n_obs, fmt, out, description)
 
 
-def _sidecar(model: RobotModel, n_obs: int, control_hz: float) -> dict[str, Any]:
+def _sidecar(model: RobotModel, n_obs: int, control_hz: float, noise_seed: int | None) -> dict[str, Any]:
     """What a robot's controller needs to run the file: inputs, outputs, limits, rate."""
     steps = max_steps(model, control_hz)
+    noise = (
+        []
+        if noise_seed is None
+        else [
+            {
+                "name": "noise",
+                "shape": ["batch", model.n_joints],
+                "seed": noise_seed,
+                "meaning": "standard normal draws, a fresh row every control step: "
+                f"numpy.random.default_rng({noise_seed}).standard_normal({model.n_joints}) in turn "
+                "(zeros give the deterministic policy's targets)",
+            }
+        ]
+    )
     return {
         "control_hz": control_hz,
         "conventions": "docs/conventions.md",
@@ -170,6 +229,7 @@ def _sidecar(model: RobotModel, n_obs: int, control_hz: float) -> dict[str, Any]
                 "unit": "rad",
                 "meaning": "the targets the controller sent last (at the first step: the measured joint positions)",
             },
+            *noise,
         ],
         "output": {
             "name": "joint_targets",
