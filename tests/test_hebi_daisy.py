@@ -262,7 +262,7 @@ def test_a_dry_run_runs_the_loop_on_the_imitation_group_and_stores_nothing(short
     assert commands["leg2/elbow"]["module_rad"] == pytest.approx(-commands["leg2/elbow"]["target_rad"])
     assert commands["leg1/elbow"]["module_rad"] == pytest.approx(commands["leg1/elbow"]["target_rad"])
     refused = trials_on(short_trials, "tests/data/none.npz", "--dry-run")
-    assert refused.returncode == 2 and "--dry-run and --yes are for trials on an --adapter" in refused.stderr
+    assert refused.returncode == 2 and "--dry-run, --yes and --sync are for trials on an --adapter" in refused.stderr
 
 
 def test_the_stock_kits_signs_are_sent_by_default():

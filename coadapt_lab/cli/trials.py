@@ -88,17 +88,26 @@ def ingest_episodes(
     yes: Annotated[
         bool, typer.Option("--yes", help="The pre-trial checklist of a real robot is confirmed.")
     ] = False,
+    sync: Annotated[
+        bool,
+        typer.Option(
+            "--sync",
+            help="Train between trials, in this process (bit-for-bit reproducible), not beside the next trial.",
+        ),
+    ] = False,
     project: ProjectOption = None,
     wait: WaitOption = False,
     as_json: JsonOption = False,
 ) -> None:
-    """Run trials on an adapter, or import episode files recorded on a robot; store and learn."""
+    """Run trials on an adapter, or import episode files recorded on a robot; store and learn.
+    On an adapter each episode's training runs in a worker while the next trial runs (--sync:
+    between them)."""
     if bool(files) == bool(adapter):
         raise typer.BadParameter("give episode FILES or --adapter NAME (not both)")
     if (resample or force) and not files:
         raise typer.BadParameter("--resample and --force are for episode FILES")
-    if (dry_run or yes) and not adapter:
-        raise typer.BadParameter("--dry-run and --yes are for trials on an --adapter")
+    if (dry_run or yes or sync) and not adapter:
+        raise typer.BadParameter("--dry-run, --yes and --sync are for trials on an --adapter")
     if dry_run:
         from coadapt_lab.project.directory import open_project
 
@@ -111,7 +120,7 @@ def ingest_episodes(
                 opened, files, not no_train, no_record, as_json, "resample" if resample else "check", force
             )
         else:
-            _run_trials(opened, adapter, episodes, not no_train, no_record, as_json, yes)  # type: ignore[arg-type]
+            _run_trials(opened, adapter, episodes, not no_train, no_record, as_json, yes, not sync)  # type: ignore[arg-type]
 
 
 def _import_files(
@@ -240,7 +249,14 @@ def _confirm_checklist(opened: Any, adapter: Any, adapter_name: str, yes: bool) 
 
 
 def _run_trials(
-    opened: Any, adapter_name: str, n: int, train: bool, no_record: bool, as_json: bool, yes: bool
+    opened: Any,
+    adapter_name: str,
+    n: int,
+    train: bool,
+    no_record: bool,
+    as_json: bool,
+    yes: bool,
+    overlap: bool,
 ) -> None:
     from coadapt_lab.adapters.registry import open_adapter
     from coadapt_lab.review.recording import episode_recorder, refresh_proposals
@@ -267,12 +283,20 @@ def _run_trials(
                 train,
                 on_stored=episode_recorder(opened, not no_record),
                 progress=show,
+                overlap=overlap,
+                say=lambda message: err.print(message, markup=False),
             )
     finally:
         adapter.close()
     refresh_proposals(opened, not no_record)
     if as_json:
-        print_json({"episodes": report.episodes, "interrupted": report.interrupted is not None})
+        print_json(
+            {
+                "episodes": report.episodes,
+                "interrupted": report.interrupted is not None,
+                "waited_for_training_s": round(report.waited_s, 3),
+            }
+        )
     else:
         trained = [e for e in report.episodes if e["purpose"] == "train"]
         out.print(

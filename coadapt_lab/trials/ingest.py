@@ -213,6 +213,7 @@ class TrialReport:
     episodes: list[dict[str, Any]] = field(default_factory=list)  # id, purpose, steps, return, policy
     interrupted: str | None = None  # after Ctrl-C: exactly what was kept of the trial in flight
     repeats: list[str] = field(default_factory=list)  # trials identical to a stored one, not stored
+    waited_s: float = 0.0  # how long the robot waited for training in the background
 
 
 def run_trials(
@@ -223,34 +224,102 @@ def run_trials(
     train: bool = True,
     on_stored: EpisodeHook | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    overlap: bool = False,
+    say: Callable[[str], None] | None = None,
 ) -> TrialReport:
     """N training episodes on the current design with the current policy (the population policy
     for a design's first episodes), training after each, and a deterministic evaluation every
-    `schedule.eval_every` episodes. Ctrl-C keeps a training episode in flight (truncated), drops
-    an evaluation in flight, and stops; `interrupted` says which."""
-    store, schedule = project.store, project.config.schedule
+    `schedule.eval_every` episodes. With `overlap` each round trains in a worker process while
+    the next trial runs (learn/background.py); the robot waits, and `say`s so, only when training
+    is more than one episode behind, or before an evaluation (it measures the newest policy).
+    Without it the order is the paper's and bit-for-bit reproducible. Each episode's metadata
+    says which episode the acting networks were trained through (`trained_through`). Ctrl-C
+    keeps a training episode in flight (truncated), drops an evaluation in flight, and stops;
+    `interrupted` says which."""
+    from coadapt_lab.learn.background import BackgroundTrainer
+
     row, learner = _mounted(project, adapter)
     learner.catch_up()
-    scaled = learner.scaled_design(row.id)
-    report = TrialReport()
-    task = project.config.task
-    for _ in range(n_episodes):
-        population = learner.acts_with_population(row.id)
-        seed = _trial_seed(project, row.id, store.next_episode_id())
-        noise = learner.agent.trial_noise(seed)
+    trainer = BackgroundTrainer(project.root, learner) if train and overlap else None
+    run = _TrialRun(project, adapter, adapter_name, row, learner, trainer, on_stored, progress, say)
+    try:
+        run.trials(n_episodes, train)
+    finally:
+        if trainer is not None:
+            trainer.close(finish=run.report.interrupted is None)
+            run.report.waited_s = trainer.waited_s
+    return run.report
 
-        def policy(obs: np.ndarray, population: bool = population, noise: Any = noise) -> np.ndarray:
+
+@dataclass
+class _TrialRun:
+    """One `run_trials` call: what its trials share, and the report they fill."""
+
+    project: Project
+    adapter: Any
+    adapter_name: str
+    row: DesignRow
+    learner: Learner
+    trainer: Any  # a BackgroundTrainer, or None to train between the trials
+    on_stored: EpisodeHook | None
+    progress: Callable[[dict[str, Any]], None] | None
+    say: Callable[[str], None] | None
+    report: TrialReport = field(default_factory=TrialReport)
+
+    def trials(self, n_episodes: int, train: bool) -> None:
+        """Stops early, the report saying why, at a Ctrl-C or a safety stop."""
+        schedule = self.project.config.schedule
+        for _ in range(n_episodes):
+            if not self._wait_for_training(1, "it was more than one episode behind"):
+                return
+            entry, seed = self._training_trial(train)
+            if entry is None:
+                return
+            n_trained_here = self.project.store.counts()[self.row.id][0]
+            if schedule.eval_every and n_trained_here % schedule.eval_every == 0:
+                if not self._wait_for_training(0, "an evaluation measures the newest policy"):
+                    return
+                if not self._evaluation(seed + 1):
+                    return
+
+    def _wait_for_training(self, at_most_pending: int, why: str) -> bool:
+        """Until the background trainer (if any) has at most so many rounds left; False after a
+        Ctrl-C while waiting (the report says so)."""
+        if self.trainer is None:
+            return True
+        try:
+            waited = self.trainer.wait(at_most_pending)
+        except KeyboardInterrupt:
+            self.report.interrupted = (
+                "every trial is stored; the training rounds not finished are redone on the next run"
+            )
+            return False
+        if waited > 0.05 and self.say:
+            self.say(f"the robot waited {waited:.1f} s for training ({why})")
+        return True
+
+    def _training_trial(self, train: bool) -> tuple[dict[str, Any] | None, int]:
+        """One exploring trial, stored and trained on (here, or handed to the trainer): its entry
+        (None when the run stops here) and seed."""
+        project, learner, row, report = self.project, self.learner, self.row, self.report
+        population = learner.acts_with_population(row.id)
+        seed = _trial_seed(project, row.id, project.store.next_episode_id())
+        noise = learner.agent.trial_noise(seed)
+        scaled = learner.scaled_design(row.id)
+
+        def policy(obs: np.ndarray) -> np.ndarray:
             return learner.agent.act(obs, scaled, population, deterministic=False, noise=noise)
 
-        episode, interrupted = run_episode(adapter, policy, seed, task, source=adapter_name)
-        entry = _store_trial(
-            project, row.id, episode, "population" if population else "individual", on_stored, report
+        acted = "population" if population else "individual", learner.last_trained_episode or None
+        episode, interrupted = run_episode(
+            self.adapter, policy, seed, project.config.task, source=self.adapter_name
         )
+        entry = _store_trial(project, row.id, episode, *acted, self.on_stored, report)
         if entry:
             report.episodes.append(entry)
             learner.add_stored_episode(entry["id"], row.id, episode)
-            if progress:  # reported once stored, before the round: a stop in training keeps it
-                progress(entry)
+            if self.progress:  # reported once stored, before the round: a stop in training keeps it
+                self.progress(entry)
         if interrupted:
             reason = episode.metadata.get("stop_reason") if episode else None
             stopped = f"safety stop ({reason}): " if reason and reason != "Ctrl-C" else ""
@@ -260,8 +329,10 @@ def run_trials(
                 if entry
                 else "the training episode in flight had taken no step: nothing was stored"
             )
-            break
-        if train and entry:
+            return None, seed
+        if train and entry and self.trainer is not None:
+            self.trainer.submit(entry["id"])
+        elif train and entry:
             try:
                 learner.train_round(entry["id"])
             except KeyboardInterrupt:  # the last checkpoint stands; the round is redone next time
@@ -269,28 +340,33 @@ def run_trials(
                     f"{episode_label(entry['id'])} is stored; its training round was cut short and is "
                     "redone on the next run"
                 )
-                break
-        n_trained_here = store.counts()[row.id][0]
-        if schedule.eval_every and n_trained_here % schedule.eval_every == 0:
-            evaluation, interrupted = run_episode(
-                adapter,
-                lambda obs: learner.agent.act(obs, scaled, population=False, deterministic=True),
-                seed + 1,
-                task,
-                purpose="eval",
-                source=adapter_name,
+                return None, seed
+        return entry or {}, seed
+
+    def _evaluation(self, seed: int) -> bool:
+        """A deterministic trial of the individual policy, stored; False if it was cut short."""
+        learner, row = self.learner, self.row
+        scaled = learner.scaled_design(row.id)
+        evaluation, interrupted = run_episode(
+            self.adapter,
+            lambda obs: learner.agent.act(obs, scaled, population=False, deterministic=True),
+            seed,
+            self.project.config.task,
+            purpose="eval",
+            source=self.adapter_name,
+        )
+        if interrupted:  # an evaluation cut short would rank the design unfairly
+            self.report.interrupted = (
+                "the evaluation in flight was dropped (an evaluation cut short is not stored)"
             )
-            if interrupted:  # an evaluation cut short would rank the design unfairly
-                report.interrupted = (
-                    "the evaluation in flight was dropped (an evaluation cut short is not stored)"
-                )
-                break
-            entry = _store_trial(project, row.id, evaluation, "individual-deterministic", on_stored, report)
-            if entry:
-                report.episodes.append(entry)
-                if progress:
-                    progress(entry)
-    return report
+            return False
+        acted = "individual-deterministic", learner.last_trained_episode or None
+        entry = _store_trial(self.project, row.id, evaluation, *acted, self.on_stored, self.report)
+        if entry:
+            self.report.episodes.append(entry)
+            if self.progress:
+                self.progress(entry)
+        return True
 
 
 def _mounted(project: Project, adapter: Any) -> tuple[DesignRow, Learner]:
@@ -376,6 +452,7 @@ def _store_trial(
     design_id: int,
     episode: Episode | None,
     policy: str,
+    trained_through: int | None,
     on_stored: EpisodeHook | None,
     report: TrialReport,
 ) -> dict[str, Any] | None:
@@ -388,7 +465,9 @@ def _store_trial(
             "stand-in for the robot): stored once"
         )
         return None
-    episode = Episode(**{**episode.__dict__, "metadata": {**episode.metadata, "policy": policy}})
+    # which networks acted: the policy, and the last episode they were trained on
+    acted = {"policy": policy, "trained_through": trained_through}
+    episode = Episode(**{**episode.__dict__, "metadata": {**episode.metadata, **acted}})
     episode_id = store_episode(project, design_id, episode)
     if on_stored:
         on_stored(episode_id, design_id, episode)
