@@ -28,6 +28,7 @@ smoke ingest --files 6
 smoke recording_overhead --episodes 1
 smoke sac_updates --updates 5 --repeats 1 --episode-updates 5,2
 smoke sim_speed --steps 50 --rounds 1
+smoke trial_loop --trials 2 --updates 5,2 --steps 20
 smoke physics_audit --designs 0 --robots walker
 smoke learn_pendulum --episodes 3 --updates 5 --variants float32-off
 smoke learn_to_walk --seeds 0 --episodes 2 --eval-every 1 --updates 5,2 --jobs 1 --set sim.episode_steps=20
