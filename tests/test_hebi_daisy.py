@@ -262,7 +262,10 @@ def test_a_dry_run_runs_the_loop_on_the_imitation_group_and_stores_nothing(short
     assert commands["leg2/elbow"]["module_rad"] == pytest.approx(-commands["leg2/elbow"]["target_rad"])
     assert commands["leg1/elbow"]["module_rad"] == pytest.approx(commands["leg1/elbow"]["target_rad"])
     refused = trials_on(short_trials, "tests/data/none.npz", "--dry-run")
-    assert refused.returncode == 2 and "--dry-run, --yes and --sync are for trials on an --adapter" in refused.stderr
+    assert (
+        refused.returncode == 2
+        and "--dry-run, --yes and --sync are for trials on an --adapter" in refused.stderr
+    )
 
 
 def test_the_stock_kits_signs_are_sent_by_default():
@@ -320,12 +323,12 @@ def test_a_labs_calibration_turns_and_shifts_the_joints_it_names_over_the_kits(t
             imitation()
 
 
-class ModuleAgainstAnObstacle:
-    """HEBI's imitation group with one module stopped part way: it reads no further than
-    `stop_at` (module rad, coming from below) and, if `pushes`, bears its whole effort limit."""
+class AlteredFeedback:
+    """HEBI's imitation group, its feedback changed by `altered` (a subclass's): positions follow
+    commands as before, the rest is what the subclass says."""
 
-    def __init__(self, group, index, stop_at, limit, pushes):
-        self.group, self.index, self.stop_at, self.limit, self.pushes = group, index, stop_at, limit, pushes
+    def __init__(self, group):
+        self.group = group
 
     def __setattr__(self, name, value):
         if name in ("feedback_frequency", "command_lifetime"):
@@ -337,15 +340,30 @@ class ModuleAgainstAnObstacle:
         self.group.send_command(command)
 
     def get_next_feedback(self, timeout_ms=None, reuse_fbk=None):
-        feedback = self.group.get_next_feedback(timeout_ms=timeout_ms)
-        position, effort = np.array(feedback.position), np.zeros(len(feedback.position))
-        if position[self.index] > self.stop_at:
-            position[self.index] = self.stop_at
-            effort[self.index] = self.limit if self.pushes else 0.0
-        return SimpleNamespace(
-            position=position, velocity=np.zeros_like(position), effort=effort,
-            orientation=np.array(feedback.orientation),
+        position = np.array(self.group.get_next_feedback(timeout_ms=timeout_ms).position)
+        feedback = SimpleNamespace(
+            position=position, velocity=np.zeros_like(position), effort=np.zeros_like(position),
+            orientation=np.full((len(position), 4), np.nan),
         )  # fmt: skip
+        self.altered(feedback)
+        return feedback
+
+    def altered(self, feedback):
+        raise NotImplementedError
+
+
+class ModuleAgainstAnObstacle(AlteredFeedback):
+    """One module stopped part way: it reads no further than `stop_at` (module rad, coming from
+    below) and, if `pushes`, bears its whole effort limit."""
+
+    def __init__(self, group, index, stop_at, limit, pushes):
+        super().__init__(group)
+        self.index, self.stop_at, self.limit, self.pushes = index, stop_at, limit, pushes
+
+    def altered(self, feedback):
+        if feedback.position[self.index] > self.stop_at:
+            feedback.position[self.index] = self.stop_at
+            feedback.effort[self.index] = self.limit if self.pushes else 0.0
 
 
 @pytest.mark.parametrize(
@@ -397,31 +415,17 @@ def test_the_soft_start_ramps_from_the_measured_pose_no_faster_than_its_speed():
     assert len(sent) == pytest.approx(0.36 * 200, abs=2)
 
 
-class ModulesWithImus:
-    """HEBI's imitation group whose base modules report an IMU orientation (w x y z):
-    `orientation_at(t)` seconds after the group was made."""
+class ModulesWithImus(AlteredFeedback):
+    """The base modules report an IMU orientation (w x y z): `orientation_at(t)` seconds after
+    the group was made."""
 
     def __init__(self, group, base_modules, orientation_at):
-        self.group, self.base_modules, self.orientation_at = group, base_modules, orientation_at
+        super().__init__(group)
+        self.base_modules, self.orientation_at = base_modules, orientation_at
         self.started = time.monotonic()
 
-    def __setattr__(self, name, value):
-        if name in ("feedback_frequency", "command_lifetime"):
-            setattr(self.group, name, value)
-        else:
-            super().__setattr__(name, value)
-
-    def send_command(self, command):
-        self.group.send_command(command)
-
-    def get_next_feedback(self, timeout_ms=None, reuse_fbk=None):
-        feedback = self.group.get_next_feedback(timeout_ms=timeout_ms)
-        orientation = np.full((18, 4), np.nan)
-        orientation[self.base_modules] = self.orientation_at(time.monotonic() - self.started)
-        position = np.array(feedback.position)
-        return SimpleNamespace(
-            position=position, velocity=np.zeros(18), effort=np.zeros(18), orientation=orientation
-        )
+    def altered(self, feedback):
+        feedback.orientation[self.base_modules] = self.orientation_at(time.monotonic() - self.started)
 
 
 class ImitationWithImus(HebiDaisyImitation):
@@ -441,9 +445,7 @@ def test_the_tilt_stop_reads_the_base_imus_when_the_pose_source_has_no_orientati
         level.close()
 
     tilted = np.array([np.cos(0.45), np.sin(0.45), 0.0, 0.0])  # 52 deg about x, w x y z
-    ImitationWithImus.orientation_at = staticmethod(
-        lambda t: np.array([1.0, 0, 0, 0]) if t < 0.4 else tilted
-    )
+    ImitationWithImus.orientation_at = staticmethod(lambda t: np.array([1.0, 0, 0, 0]) if t < 0.4 else tilted)
     adapter = ImitationWithImus(
         sim=SimConfig(control_hz=20.0, episode_steps=40), soft_start_s=0.05,
         pose_source=open_pose_source("leg-odometry:level"),
