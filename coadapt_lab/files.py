@@ -1,14 +1,19 @@
-"""Atomic file writes: a reader or a crash never sees half a file (or half a folder)."""
+"""Atomic file writes: a reader or a crash never sees half a file (or half a folder); and the
+guard every command's output passes first, so an output never replaces what the lab made."""
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+import zipfile
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from coadapt_lab.errors import LabError
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -56,3 +61,53 @@ def sha256_file(path: Path) -> str:
         for block in iter(lambda: handle.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+def refuse_replacing(
+    path: Path,
+    written_by_us: Callable[[Path], bool],
+    force: bool,
+    folder: bool = False,
+    option: str = "--out",
+) -> None:
+    """An output may replace a file (or, `folder`, a folder) the tool wrote before
+    (`written_by_us` recognises it); anything else there is replaced only with --force."""
+    if folder and path.exists() and not path.is_dir():
+        raise LabError(f"{option} {path}: is a file; expected a folder")
+    if path.exists() and not force and not written_by_us(path):
+        kind = "folder" if path.is_dir() else "file"
+        raise LabError(
+            f"{option} {path}: a {kind} coadapt-lab did not write is there; choose another path, or "
+            "add --force to replace it"
+        )
+
+
+def is_episode_file(path: Path) -> bool:
+    """An .npz in the episode format (docs/episode-format.md), however old."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return "format_version.npy" in archive.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def is_policy_sidecar(path: Path) -> bool:
+    """The JSON export-policy writes beside a policy (it names the conventions it follows)."""
+    try:
+        described = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return False
+    return isinstance(described, dict) and "conventions" in described and "policy" in described
+
+
+def is_policy_file(path: Path) -> bool:
+    return path.is_file() and is_policy_sidecar(path.with_name(path.name + ".json"))
+
+
+def folder_holding(*names: str) -> Callable[[Path], bool]:
+    """Recognises a folder the tool wrote by the files it always writes there (or an empty one)."""
+
+    def written_by_us(path: Path) -> bool:
+        return path.is_dir() and (not any(path.iterdir()) or all((path / name).is_file() for name in names))
+
+    return written_by_us

@@ -58,6 +58,9 @@ WaitOption = Annotated[
     bool, typer.Option("--wait", help="Wait for another writer's lock instead of failing.")
 ]
 ReasonOption = Annotated[str, typer.Option(help="Why, for the lab notebook.")]
+ForceOption = Annotated[
+    bool, typer.Option("--force", help="Replace what is at --out though coadapt-lab did not write it.")
+]
 ParamOption = Annotated[Optional[list[str]], typer.Option("--param", help="NAME=VALUE in SI units (m, rad).")]
 
 

@@ -10,6 +10,7 @@ import typer
 from rich.table import Table
 
 from coadapt_lab.cli.app import (
+    ForceOption,
     JsonOption,
     ProjectOption,
     ReasonOption,
@@ -27,14 +28,18 @@ def episode_template(
     out_path: Annotated[Path, typer.Option("--out", help="File to write (.npz).")] = Path(
         "episode-template.npz"
     ),
+    force: ForceOption = False,
     project: ProjectOption = None,
 ) -> None:
     """Write an example episode file (a short scripted walk of the simulated robot) in the
     current format, to check a recording pipeline against."""
+    from coadapt_lab.files import is_episode_file, refuse_replacing
     from coadapt_lab.project.directory import open_project
     from coadapt_lab.trials.ingest import write_template
 
     with open_project(project) as opened:
+        opened.refuse_own_paths(out_path)
+        refuse_replacing(out_path, is_episode_file, force)
         write_template(opened, out_path)
     out.print(f"wrote {out_path} (format described in docs/episode-format.md)")
 
@@ -64,6 +69,7 @@ def episode_from_csv_command(
         str,
         typer.Option(help="train, or eval: a deterministic evaluation (it ranks designs; not trained on)."),
     ] = "train",
+    force: ForceOption = False,
     project: ProjectOption = None,
 ) -> None:
     """Turn a trial logged as CSV (time, joint positions, targets, base pose) into an episode
@@ -71,6 +77,7 @@ def episode_from_csv_command(
     --truncated the trial ran to its time limit."""
     from coadapt_lab.episodes.episode_csv import csv_metadata, episode_from_csv
     from coadapt_lab.episodes.episode_file import PURPOSES, write_episode_file
+    from coadapt_lab.files import is_episode_file, refuse_replacing
     from coadapt_lab.project.directory import open_project
     from coadapt_lab.robots.model import RobotModel
 
@@ -93,6 +100,8 @@ def episode_from_csv_command(
             "(--purpose train) or evaluate again"
         )
     with open_project(project) as opened:
+        opened.refuse_own_paths(out_path)
+        refuse_replacing(out_path, is_episode_file, force)
         row = opened.store.design_or_current(design)
         robot = opened.config.project.robot
         model = RobotModel(opened.built_design(row), robot)

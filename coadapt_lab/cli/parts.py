@@ -8,7 +8,17 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from coadapt_lab.cli.app import JsonOption, ProjectOption, WaitOption, app, err, out, print_json, writing
+from coadapt_lab.cli.app import (
+    ForceOption,
+    JsonOption,
+    ProjectOption,
+    WaitOption,
+    app,
+    err,
+    out,
+    print_json,
+    writing,
+)
 
 
 @app.command("export-parts")
@@ -26,6 +36,7 @@ def export_parts(
     template: Annotated[
         Optional[Path], typer.Option(help="A leg-segment template instead of cad/leg_segment.toml.")
     ] = None,
+    force: ForceOption = False,
     project: ProjectOption = None,
     as_json: JsonOption = False,
     wait: WaitOption = False,
@@ -37,11 +48,16 @@ def export_parts(
     from coadapt_lab.fabrication.export import write_parts
     from coadapt_lab.fabrication.parts import segment_masses
     from coadapt_lab.fabrication.template import SegmentTemplate
+    from coadapt_lab.files import folder_holding, refuse_replacing
 
     with writing(project, wait) as opened:
         row = opened.store.design_or_current(design_id)
         design = opened.design_space.from_mapping(row.params)
         folder = out_dir or opened.parts_dir / row.label
+        opened.refuse_own_paths(folder, inside=opened.parts_dir)
+        refuse_replacing(
+            folder, folder_holding("bom.json", "assembly.glb"), force, folder=True
+        )  # it replaces the folder
         parts, bom = write_parts(
             design, row.label, opened.config.project.robot, folder, fmt, mode, SegmentTemplate.load(template)
         )

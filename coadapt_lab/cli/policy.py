@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from coadapt_lab.cli.app import ProjectOption, app, err, out
+from coadapt_lab.cli.app import ForceOption, ProjectOption, app, err, out
 
 
 @app.command("export-policy")
@@ -33,11 +33,13 @@ def export_policy_command(
         ),
     ] = False,
     seed: Annotated[int, typer.Option(min=0, help="The noise's seed, with --stochastic.")] = 0,
+    force: ForceOption = False,
     project: ProjectOption = None,
 ) -> None:
     """Write the policy a design's next trial should use (the population policy for its first
     trials, then its own; --population or --individual to choose) for the robot's controller:
     rate-limited targets, deterministic unless --stochastic; the JSON beside it says how to run it."""
+    from coadapt_lab.files import is_policy_file, is_policy_sidecar, refuse_replacing
     from coadapt_lab.learn.export_policy import export_design_policy
     from coadapt_lab.project.directory import open_project
 
@@ -45,6 +47,10 @@ def export_policy_command(
         raise typer.BadParameter("give --population or --individual, not both")
     choice = "population" if population else "individual" if individual else "next"
     with open_project(project) as opened:
+        beside = out_path.with_name(out_path.name + ".json")
+        for path, written_by_us in ((out_path, is_policy_file), (beside, is_policy_sidecar)):
+            opened.refuse_own_paths(path)
+            refuse_replacing(path, written_by_us, force)
         sidecar = export_design_policy(opened, design, fmt, out_path, choice, seed if stochastic else None)
     described = json.loads(sidecar.read_text())
     if not described["trained"]:

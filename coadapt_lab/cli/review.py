@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from coadapt_lab.cli.app import ProjectOption, app, err, out
+from coadapt_lab.cli.app import ForceOption, ProjectOption, app, err, out
 from coadapt_lab.errors import LabError
 
 
@@ -59,13 +59,20 @@ def report(
     out_dir: Annotated[
         Optional[Path], typer.Option("--out", help="Folder (default: <project>/report).")
     ] = None,
+    force: ForceOption = False,
     project: ProjectOption = None,
 ) -> None:
     """Write PNG plots (best evaluation per design, learning curves, parameters, design space) and
     report.md."""
+    from coadapt_lab.files import folder_holding, refuse_replacing
     from coadapt_lab.project.directory import open_project
     from coadapt_lab.review.report import write_report
 
     with open_project(project) as opened:
-        written = write_report(opened, out_dir or opened.root / "report")
+        folder = out_dir or opened.root / "report"
+        opened.refuse_own_paths(folder)
+        refuse_replacing(
+            folder, folder_holding("report.md"), force, folder=True
+        )  # it writes its files into the folder
+        written = write_report(opened, folder)
     out.print(f"wrote {len(written)} files to {written[0].parent}; open {written[-1]}", soft_wrap=True)

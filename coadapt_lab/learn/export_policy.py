@@ -52,7 +52,7 @@ class DeployedPolicy(nn.Module):
         )  # what the networks see of an observation, as the agent feeds them
         self.register_buffer("obs_offset", torch.as_tensor(offset, dtype=torch.float32))
         self.register_buffer("obs_scale", torch.as_tensor(scale, dtype=torch.float32))
-        stand = torch.as_tensor(model.stand_pose, dtype=torch.float32)
+        stand = torch.tensor(model.stand_pose, dtype=torch.float32)  # a copy: the model's array is read-only
         self.register_buffer("design", torch.as_tensor(scaled_design, dtype=torch.float32)[None])
         self.register_buffer("stand", stand)
         self.register_buffer("up", torch.as_tensor(model.action_high, dtype=torch.float32) - stand)

@@ -47,6 +47,16 @@ CONFIG_NAME = "coadapt.toml"
 DB_NAME = "coadapt.db"
 LOCK_NAME = ".coadapt.lock"
 SUBDIRS = ("networks", "parts", "recordings")
+# what a project is made of: no command's output may replace, hold or lie inside any of them
+MANAGED = (
+    CONFIG_NAME,
+    DB_NAME,
+    f"{DB_NAME}-wal",
+    f"{DB_NAME}-shm",
+    f"{DB_NAME}-journal",
+    LOCK_NAME,
+    *SUBDIRS,
+)
 ENV_VAR = "COADAPT_PROJECT"
 
 
@@ -121,6 +131,29 @@ class Project:
     @property
     def seed(self) -> int:
         return self.config.project.seed
+
+    def refuse_own_paths(self, path: Path, inside: Path | None = None, option: str = "--out") -> None:
+        """An output path that is, holds or lies inside the project's own files or folders is
+        refused (a template written over coadapt.db would lose every design and episode);
+        `inside` is the command's own folder there (parts/ for export-parts), whose subfolders
+        it writes."""
+        target = path.resolve()
+        if inside is not None and target.parent == inside.resolve():
+            return
+        for name in MANAGED:
+            managed = (self.root / name).resolve()
+            if target == managed:
+                relation = "is"
+            elif target.is_relative_to(managed):
+                relation = "lies inside"
+            elif managed.is_relative_to(target):
+                relation = "holds"
+            else:
+                continue
+            raise LabError(
+                f"{option} {path}: {relation} the project's own {name}; choose a path outside the "
+                f"project's files ({', '.join([*MANAGED[:2], *(f'{d}/' for d in SUBDIRS)])})"
+            )
 
     def close(self) -> None:
         self.store.close()
