@@ -19,16 +19,31 @@ def data_root() -> Path:
     return Path(__file__).resolve().parent.parent
 
 
+MAX_TOML_BYTES = 4 * 1024 * 1024  # the largest description or configuration read
+
+
+def parse_toml(text: str, where: object) -> dict[str, Any]:
+    """The one TOML reader (coadapt.toml, robot.toml, study.toml, templates, calibrations):
+    syntax, size and nesting errors become one ConfigError naming `where` (the file)."""
+    if len(text) > MAX_TOML_BYTES:
+        raise ConfigError(
+            f"{where}: {len(text)} characters: expected a TOML file of at most {MAX_TOML_BYTES}"
+        )
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{where}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{where}: nests arrays or tables too deep to read: expected a flat file") from None
+
+
 def read_toml(path: Path) -> tuple[str, dict[str, Any]]:
-    """(text, parsed) of a TOML file; syntax errors become a ConfigError naming the file and line."""
+    """(text, parsed) of a TOML file; every error is a ConfigError naming the file."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: cannot read ({getattr(exc, 'strerror', None) or exc})") from None
-    try:
-        return text, tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    return text, parse_toml(text, path)
 
 
 def load_toml(path: Path) -> dict[str, Any]:

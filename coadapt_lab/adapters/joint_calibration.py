@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from coadapt_lab.errors import AdapterError
+from coadapt_lab.resources import parse_toml
 
 ENV_VAR = "COADAPT_JOINT_CALIBRATION"
 
@@ -54,10 +54,10 @@ class JointCalibration:
         """The file's corrections over `base` (identity: every joint sign 1, zero 0); every error
         is one line naming the file and the key."""
         try:
-            raw = tomllib.loads(path.read_text(encoding="utf-8"))
+            raw = parse_toml(path.read_text(encoding="utf-8"), path)
         except OSError as exc:
             raise AdapterError(f"{ENV_VAR}={path}: cannot read ({exc.strerror})") from None
-        except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        except UnicodeDecodeError as exc:
             raise AdapterError(f"{path}: invalid TOML: {exc}") from None
         base = base or cls.identity(len(joint_names))
         sign, zero = base.sign.copy(), base.zero.copy()

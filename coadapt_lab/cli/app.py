@@ -57,6 +57,7 @@ AddressOption = Annotated[
 WaitOption = Annotated[
     bool, typer.Option("--wait", help="Wait for another writer's lock instead of failing.")
 ]
+MAX_ID = 2**63 - 1  # SQLite's largest integer: a larger design or episode id is a usage error
 ReasonOption = Annotated[str, typer.Option(help="Why, for the lab notebook.")]
 ForceOption = Annotated[
     bool, typer.Option("--force", help="Replace what is at --out though coadapt-lab did not write it.")

@@ -9,6 +9,7 @@ import typer
 from rich.table import Table
 
 from coadapt_lab.cli.app import (
+    MAX_ID,
     JsonOption,
     ParamOption,
     ProjectOption,
@@ -101,7 +102,7 @@ def _near_infeasible(opened: Any, vector: Any) -> list[str]:
 
 @design_app.command("show")
 def design_show(
-    design_id: Annotated[int, typer.Argument(help="Design id (7 for design-0007).")],
+    design_id: Annotated[int, typer.Argument(min=1, max=MAX_ID, help="Design id (7 for design-0007).")],
     project: ProjectOption = None,
     as_json: JsonOption = False,
 ) -> None:
@@ -161,7 +162,7 @@ def design_show(
 
 @design_app.command("abandon")
 def design_abandon(
-    design_id: Annotated[int, typer.Argument(help="Design id.")],
+    design_id: Annotated[int, typer.Argument(min=1, max=MAX_ID, help="Design id.")],
     infeasible: Annotated[
         bool, typer.Option("--infeasible", help="It cannot be built or cannot stand: never propose near it.")
     ] = False,
@@ -185,7 +186,7 @@ def design_abandon(
 
 @design_app.command("as-built")
 def design_as_built(
-    design_id: Annotated[int, typer.Argument(help="Design id.")],
+    design_id: Annotated[int, typer.Argument(min=1, max=MAX_ID, help="Design id.")],
     param: ParamOption = None,
     single: Annotated[
         Optional[list[str]],

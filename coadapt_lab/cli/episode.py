@@ -10,6 +10,7 @@ import typer
 from rich.table import Table
 
 from coadapt_lab.cli.app import (
+    MAX_ID,
     ForceOption,
     JsonOption,
     ProjectOption,
@@ -49,7 +50,8 @@ def episode_from_csv_command(
     csv_path: Annotated[Path, typer.Argument(help="CSV of a logged trial (docs/episode-csv.md).")],
     out_path: Annotated[Path, typer.Option("--out", help="Episode file to write (.npz).")],
     design: Annotated[
-        Optional[int], typer.Option(help="The design it ran on (default: the current design).")
+        Optional[int],
+        typer.Option(min=1, max=MAX_ID, help="The design it ran on (default: the current design)."),
     ] = None,
     terminated: Annotated[
         bool,
@@ -123,7 +125,9 @@ KeepNetworksOption = Annotated[
 
 @episode_app.command("list")
 def episode_list(
-    design: Annotated[Optional[int], typer.Option(help="Only this design's episodes.")] = None,
+    design: Annotated[
+        Optional[int], typer.Option(min=1, max=MAX_ID, help="Only this design's episodes.")
+    ] = None,
     quarantined: Annotated[
         bool, typer.Option("--quarantined", help="The quarantined episodes instead.")
     ] = False,
@@ -169,7 +173,7 @@ def episode_list(
 
 @episode_app.command("quarantine")
 def episode_quarantine(
-    episode_id: Annotated[int, typer.Argument(help="Episode id (7 for episode-0007).")],
+    episode_id: Annotated[int, typer.Argument(min=1, max=MAX_ID, help="Episode id (7 for episode-0007).")],
     reason: ReasonOption = "",
     keep_networks: KeepNetworksOption = False,
     project: ProjectOption = None,
@@ -187,7 +191,7 @@ def episode_quarantine(
 
 @episode_app.command("restore")
 def episode_restore(
-    episode_id: Annotated[int, typer.Argument(help="A quarantined episode's id.")],
+    episode_id: Annotated[int, typer.Argument(min=1, max=MAX_ID, help="A quarantined episode's id.")],
     keep_networks: KeepNetworksOption = False,
     project: ProjectOption = None,
     wait: WaitOption = False,
@@ -203,7 +207,7 @@ def episode_restore(
 
 @episode_app.command("remove")
 def episode_remove(
-    episode_id: Annotated[int, typer.Argument(help="Episode id, stored or quarantined.")],
+    episode_id: Annotated[int, typer.Argument(min=1, max=MAX_ID, help="Episode id, stored or quarantined.")],
     yes: Annotated[
         bool, typer.Option("--yes", help="Confirm: the episode's data is deleted for good.")
     ] = False,

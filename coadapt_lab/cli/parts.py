@@ -9,6 +9,7 @@ import typer
 from rich.table import Table
 
 from coadapt_lab.cli.app import (
+    MAX_ID,
     ForceOption,
     JsonOption,
     ProjectOption,
@@ -24,7 +25,7 @@ from coadapt_lab.cli.app import (
 @app.command("export-parts")
 def export_parts(
     design_id: Annotated[
-        Optional[int], typer.Argument(help="Design id (default: the current design).")
+        Optional[int], typer.Argument(min=1, max=MAX_ID, help="Design id (default: the current design).")
     ] = None,
     out_dir: Annotated[
         Optional[Path], typer.Option("--out", help="Folder (default parts/design-NNNN).")

@@ -8,13 +8,15 @@ from typing import Annotated, Optional
 
 import typer
 
-from coadapt_lab.cli.app import ForceOption, ProjectOption, app, err, out
+from coadapt_lab.cli.app import MAX_ID, ForceOption, ProjectOption, app, err, out
 
 
 @app.command("export-policy")
 def export_policy_command(
     out_path: Annotated[Path, typer.Option("--out", help="File to write.")],
-    design: Annotated[Optional[int], typer.Option(help="Design id (default: the current design).")] = None,
+    design: Annotated[
+        Optional[int], typer.Option(min=1, max=MAX_ID, help="Design id (default: the current design).")
+    ] = None,
     fmt: Annotated[str, typer.Option("--format", help="onnx or torchscript.")] = "onnx",
     population: Annotated[
         bool,

@@ -7,19 +7,23 @@ from typing import Annotated, Optional
 
 import typer
 
-from coadapt_lab.cli.app import ForceOption, ProjectOption, app, err, out
+from coadapt_lab.cli.app import MAX_ID, ForceOption, ProjectOption, app, err, out
 from coadapt_lab.errors import LabError
 
 
 @app.command()
 def view(
-    design: Annotated[Optional[int], typer.Option(help="All recorded episodes of this design.")] = None,
-    episode: Annotated[Optional[int], typer.Option(help="One recorded episode.")] = None,
+    design: Annotated[
+        Optional[int], typer.Option(min=1, max=MAX_ID, help="All recorded episodes of this design.")
+    ] = None,
+    episode: Annotated[Optional[int], typer.Option(min=1, max=MAX_ID, help="One recorded episode.")] = None,
     proposals: Annotated[bool, typer.Option("--proposals", help="The proposals recording.")] = False,
     compare: Annotated[
         Optional[tuple[int, int]],
         typer.Option(
-            help="Two designs' best evaluations side by side (written to recordings/compare-*.rrd)."
+            min=1,
+            max=MAX_ID,
+            help="Two designs' best evaluations side by side (written to recordings/compare-*.rrd).",
         ),
     ] = None,
     print_only: Annotated[

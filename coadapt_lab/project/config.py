@@ -11,13 +11,13 @@ import dataclasses
 import json
 import math
 import re
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from coadapt_lab.errors import ConfigError
+from coadapt_lab.resources import parse_toml
 from coadapt_lab.robots.description import robot_description
 from coadapt_lab.robots.tasks import Task, WalkForward
 
@@ -240,8 +240,8 @@ def with_settings(config: Config, settings: dict[str, str], origin: str = "--set
                 f"{origin} {name}={text}: expected SECTION.KEY with SECTION one of {', '.join(sorted(sections))}"
             )
         try:
-            value = tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
+            value = parse_toml(f"v = {text}", f"{origin} {name}")["v"]
+        except ConfigError:
             value = text  # a bare word: a string
         section = getattr(config, section_name)
         where = f"{origin} {name}={text}: "
@@ -345,10 +345,7 @@ def _check_type(value: Any, expected: Any) -> Any:
 
 def parse_config(text: str, path: Path) -> Config:
     """Parse coadapt.toml; every error names the file, the key and its line."""
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    raw = parse_toml(text, path)
     if not raw:
         raise ConfigError(f"{path}: empty: expected the sections `coadapt-lab init` writes")
     sections = _section_types()

@@ -9,7 +9,6 @@ A member persists every step as any project does, so a study is resumed by runni
 from __future__ import annotations
 
 import json
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from coadapt_lab.files import atomic_write_bytes, staged_directory
 from coadapt_lab.project.config import make_config, with_settings
 from coadapt_lab.project.directory import Project, init_project, is_project
 from coadapt_lab.propose.schedule import finished_designs
+from coadapt_lab.resources import parse_toml
 from coadapt_lab.robots.description import robot_description
 
 STUDY_FILE = "study.toml"
@@ -133,7 +133,7 @@ def open_study(root: Path) -> Study:
     if not path.is_file():
         raise LabError(f"{root} is not a study: no {STUDY_FILE} (create one with `coadapt-lab study init`)")
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        raw = parse_toml(path.read_text(encoding="utf-8"), path)
         section = raw["study"]
         study = Study(
             root,
@@ -144,7 +144,7 @@ def open_study(root: Path) -> Study:
             int(section["designs"]),
             {str(k): str(v) for k, v in raw.get("settings", {}).items()},
         )
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as exc:
+    except (OSError, UnicodeDecodeError, KeyError, TypeError, ValueError) as exc:
         what = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
         raise LabError(f"{path}: {what}: expected the file `coadapt-lab study init` writes") from None
     missing = [m.name for m in study.members if not is_project(m.path)]
