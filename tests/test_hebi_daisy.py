@@ -459,3 +459,47 @@ def test_the_tilt_stop_reads_the_base_imus_when_the_pose_source_has_no_orientati
     assert interrupted and 0 < episode.n_steps < 40
     assert episode.metadata["stop_reason"] == "tilt 52 deg past the 40 deg limit (the base modules' IMUs)"
     assert np.allclose(episode.base_poses[:, 3:], [0, 0, 0, 1])  # the pose source never saw it
+
+
+def test_the_udp_receiver_survives_any_datagram_and_drops_late_ones():
+    """Hostile datagrams (booleans for coordinates, 400-digit numbers, nesting 100,000 deep, not
+    JSON, too large) are counted and skipped, the receiver goes on, and with a seq a late
+    datagram never overwrites a newer pose."""
+    port = free_port()
+    source = UdpJsonPoseSource(f"127.0.0.1:{port}")
+    source.start()
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def send(payload):
+        sender.sendto(
+            payload if isinstance(payload, bytes) else json.dumps(payload).encode(), ("127.0.0.1", port)
+        )
+
+    def settled(check):
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline and not check():
+            time.sleep(0.01)
+        return check()
+
+    try:
+        hostile = [
+            {"position": [True, False, True], "orientation": [0, 0, 0, 1]},
+            b'{"position": [' + b"9" * 400 + b', 0, 0], "orientation": [0, 0, 0, 1]}',
+            b"[" * 2000 + b"]" * 2000,  # deeper than the JSON parser follows, within a datagram
+            b"\xff\xfe not json",
+            b" " * 5000,
+            {"position": [0, 0, 0.2], "orientation": [0, 0, 0, 1], "seq": "one"},
+        ]
+        for payload in hostile:
+            send(payload)
+        assert settled(lambda: source.rejected == len(hostile))
+        send({"position": [1.0, 0, 0.2], "orientation": [0, 0, 0, 1], "seq": 10})
+        assert settled(lambda: source.pose()[0] == 1.0 if source._latest else False)
+        send({"position": [0.5, 0, 0.2], "orientation": [0, 0, 0, 1], "seq": 9})  # late
+        assert settled(lambda: source.late == 1)
+        assert source.pose()[0] == 1.0
+        send({"position": [2.0, 0, 0.2], "orientation": [0, 0, 0, 1], "seq": 11})
+        assert settled(lambda: source.pose()[0] == 2.0)
+    finally:
+        sender.close()
+        source.close()

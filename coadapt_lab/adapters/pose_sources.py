@@ -3,7 +3,10 @@ group `coadapt_lab.pose_sources`, chosen with COADAPT_POSE_SOURCE=NAME[:ARGUMENT
 
 - `udp-json:HOST:PORT`: a motion-capture bridge (a lab script reading OptiTrack NatNet, Vicon or
   VRPN) sends one UDP datagram per frame, a JSON object
-  `{"position": [x, y, z], "orientation": [qx, qy, qz, qw]}` in metres, z up, any fixed x-y.
+  `{"position": [x, y, z], "orientation": [qx, qy, qz, qw]}` in metres, z up, any fixed x-y,
+  with an optional `"seq"` (a frame number that grows) or `"time"` (s, any origin): a datagram
+  older than the newest one taken, arriving late, is dropped. Whatever else arrives (not JSON,
+  not a pose, too large, too deep) is counted in `rejected` and never stops the receiver.
 - `leg-odometry`: no motion capture: the pose from the stance legs' kinematics and the base
   modules' IMUs (adapters/leg_odometry.py); it drifts with every slip. `leg-odometry:level` takes
   the body as level (no IMU: HEBI's imitation group, whose default source it is).
@@ -79,6 +82,8 @@ class UdpJsonPoseSource(PoseSource):
         self._socket: socket.socket | None = None
         self._thread: threading.Thread | None = None
         self.rejected = 0  # datagrams that were not a pose
+        self.late = 0  # datagrams older than the newest pose taken
+        self._order: float | None = None  # the newest pose's seq or time
 
     def start(self) -> None:
         self._socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -100,10 +105,15 @@ class UdpJsonPoseSource(PoseSource):
                 continue
             except OSError:
                 return
-            pose = _parse_pose(data)
-            if pose is None:
+            parsed = _parse_pose(data)
+            if parsed is None:
                 self.rejected += 1
                 continue
+            pose, order = parsed
+            if order is not None and self._order is not None and order <= self._order:
+                self.late += 1
+                continue
+            self._order = order if order is not None else self._order
             with self._lock:
                 self._latest = (time.monotonic(), pose)
 
@@ -127,20 +137,36 @@ class UdpJsonPoseSource(PoseSource):
             self._thread.join(timeout=1.0)
 
 
-def _parse_pose(data: bytes) -> np.ndarray | None:
-    """A datagram's pose, or None when it is not one (wrong shape, not finite, not a unit quaternion)."""
+MAX_DATAGRAM_BYTES = 4096  # a pose is about 150 bytes
+
+
+def _number(value: Any) -> float:
+    """A JSON number as a float; booleans, strings and numbers beyond float are not coordinates."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError("not a number")
+    return float(value)
+
+
+def _parse_pose(data: bytes) -> tuple[np.ndarray, float | None] | None:
+    """A datagram's pose and its order (seq or time, where given), or None when it is not one:
+    any failure at all is a rejected datagram, never the receiver's end."""
+    if len(data) > MAX_DATAGRAM_BYTES:
+        return None
     try:
         message = json.loads(data)
-        pose = np.array([*message["position"], *message["orientation"]], dtype=float)
-    except (ValueError, KeyError, TypeError):
+        pose = np.array([_number(v) for v in [*message["position"], *message["orientation"]]])
+        order = message.get("seq", message.get("time"))
+        order = None if order is None else _number(order)
+    except Exception:  # not JSON, too deep, not a pose, a number beyond float: a bad datagram
         return None
     if (
         pose.shape != (7,)
         or not np.all(np.isfinite(pose))
+        or (order is not None and not math.isfinite(order))
         or not math.isclose(np.linalg.norm(pose[3:]), 1.0, abs_tol=1e-3)
     ):
         return None
-    return pose
+    return pose, order
 
 
 # also found in a checkout that is not installed (the entry points name the same classes)
