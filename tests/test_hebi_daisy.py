@@ -316,7 +316,9 @@ def test_a_labs_calibration_turns_and_shifts_the_joints_it_names_over_the_kits(t
     for text, message in (
         ('["leg1/shoulder"]\nsign = 2\n', "leg1/shoulder.sign = 2: expected 1 or -1"),
         ('["leg9/knee"]\nsign = -1\n', "expected a table named for a joint"),
-        ('["leg1/elbow"]\nzero = "up"\n', "leg1/elbow.zero = 'up': expected a finite angle"),
+        ('["leg1/elbow"]\nzero = "up"\n', "leg1/elbow.zero = 'up': expected an angle within"),
+        ('["leg1/elbow"]\nzero = 100.0\n', "leg1/elbow.zero = 100.0: expected an angle within"),
+        ('["leg1/elbow"]\nzero = 1e300\n', "leg1/elbow.zero = 1e.300: expected an angle within"),
     ):
         path.write_text(text)
         with pytest.raises(AdapterError, match=message):

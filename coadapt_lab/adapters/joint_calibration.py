@@ -74,8 +74,13 @@ class JointCalibration:
             if value not in (1, -1) or isinstance(value, bool):
                 raise AdapterError(f"{path}: {joint}.sign = {value!r}: expected 1 or -1")
             offset = table.get("zero", float(zero[index]))
-            if isinstance(offset, bool) or not isinstance(offset, (int, float)) or not math.isfinite(offset):
-                raise AdapterError(f"{path}: {joint}.zero = {offset!r}: expected a finite angle in rad")
+            if (
+                isinstance(offset, bool)
+                or not isinstance(offset, (int, float))
+                or not math.isfinite(offset)
+                or abs(offset) > math.pi
+            ):
+                raise AdapterError(f"{path}: {joint}.zero = {offset!r}: expected an angle within +-pi rad")
             sign[index], zero[index] = value, float(offset)
         return cls(sign, zero, str(path))
 
