@@ -383,3 +383,51 @@ def test_a_lab_imports_its_own_evaluations_and_stopped_trials_from_csv(lab, tmp_
     with open_project(root) as project:
         with pytest.raises(LabError, match=r"metadata.purpose = 'test': expected 'train' or 'eval'"):
             read_episode_file(bad, project.episode_layout(), project.config.task)
+
+
+def _edited(path, row, column_name, value):
+    """The CSV with one cell (data row `row`, 0 = the first sample) replaced."""
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    cells = lines[row + 1].split(",")
+    cells[header.index(column_name)] = value
+    lines[row + 1] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    "row, column, value, needles",
+    [
+        (-1, "time", "1e7", ("the samples span", "expected at most 100000 (ingest.max_episode_steps)")),
+        (2, "base/x", "9" * 200_000, ("not a CSV row", "field larger than field limit")),
+        (
+            2,
+            "leg1/shoulder/position",
+            "1_0",
+            (":4: leg1/shoulder/position = '1_0': expected a finite number",),
+        ),
+        (2, "base/x", "1e308", (":4: base/x = '1e308': expected a finite number within +-1e+09",)),
+        (-1, "time", "1e17", ("time = '1e17': expected a finite number within",)),
+        (3, "leg1/base/target", "100", (":5: leg1/base/target = 100: expected within the joint's limits",)),
+        (3, "base/qw", "0", (":5: base/qx..qw has norm 0: expected a unit quaternion",)),
+        (3, "leg1/elbow/position", "10", ("would be refused by ingest-episodes", "leg1/elbow")),
+    ],
+    ids=["span-1e7-s", "huge-field", "underscore", "1e308", "time-1e17", "target-100-rad", "zero-quaternion",
+         "position-10-rad"],  # fmt: skip
+)
+def test_a_hostile_csv_is_one_line_and_writes_nothing(lab, tmp_path, row, column, value, needles):
+    root, episode = lab
+    with open_project(root) as project:
+        model = RobotModel(project.design_space.original())
+    logged = _csv_of(tmp_path / "trial.csv", episode, model, 20.0)
+    if column == "base/qw":  # a zero quaternion: every component of the row's orientation
+        for name in ("base/qx", "base/qy", "base/qz"):
+            _edited(logged, row, name, "0")
+    if row == -1:
+        row = episode.n_steps
+    _edited(logged, row, column, value)
+    out = tmp_path / "trial.npz"
+    result = run_cli("episode", "from-csv", str(logged), "--out", str(out), "-p", str(root))
+    assert_user_error(result, *needles)
+    assert not out.exists() and not list(tmp_path.glob(".trial.npz*"))

@@ -77,8 +77,8 @@ def episode_from_csv_command(
     """Turn a trial logged as CSV (time, joint positions, targets, base pose) into an episode
     file on the project's control rate; then ingest-episodes it. Without --terminated or
     --truncated the trial ran to its time limit."""
-    from coadapt_lab.episodes.episode_csv import csv_metadata, episode_from_csv
-    from coadapt_lab.episodes.episode_file import PURPOSES, write_episode_file
+    from coadapt_lab.episodes.episode_csv import csv_metadata, episode_from_csv, write_checked
+    from coadapt_lab.episodes.episode_file import PURPOSES
     from coadapt_lab.files import is_episode_file, refuse_replacing
     from coadapt_lab.project.directory import open_project
     from coadapt_lab.robots.model import RobotModel
@@ -107,10 +107,10 @@ def episode_from_csv_command(
         row = opened.store.design_or_current(design)
         robot = opened.config.project.robot
         model = RobotModel(opened.built_design(row), robot)
-        hz = opened.config.sim.control_hz
-        episode = episode_from_csv(csv_path, model, hz, opened.config.task, terminated)
-    metadata = csv_metadata(robot, row.id, csv_path, purpose, truncated)
-    write_episode_file(out_path, episode, metadata, hz, with_rewards=False)
+        hz, layout = opened.config.sim.control_hz, opened.episode_layout()
+        episode = episode_from_csv(csv_path, model, hz, opened.config.task, terminated, layout.max_steps)
+        metadata = csv_metadata(robot, row.id, csv_path, purpose, truncated)
+        write_checked(csv_path, out_path, episode, metadata, layout, opened.config.task)
     out.print(f"wrote {out_path}: {episode.n_steps} steps at {hz:g} Hz for {row.label}")
 
 

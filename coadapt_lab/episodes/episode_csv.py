@@ -10,13 +10,20 @@ CSV does not give are computed from the base poses (docs/episode-csv.md).
 from __future__ import annotations
 
 import csv
-import math
+import os
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from coadapt_lab.episodes.episode import Episode
+from coadapt_lab.episodes.episode_file import (
+    QUATERNION_SLACK,
+    EpisodeLayout,
+    read_episode_file,
+    write_episode_file,
+)
 from coadapt_lab.episodes.resample import held, interpolate, interpolate_poses, step_times
 from coadapt_lab.errors import InvalidEpisode
 from coadapt_lab.robots.model import RobotModel
@@ -24,6 +31,19 @@ from coadapt_lab.robots.rotations import quat_to_matrix
 from coadapt_lab.robots.tasks import Task, pitch_angles
 
 POSE_COLUMNS = tuple(f"base/{k}" for k in ("x", "y", "z", "qx", "qy", "qz", "qw"))
+# a decimal number as loggers write it: no underscores (float() takes 1_0 as 10), no nan or inf
+NUMBER = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*")
+MAX_FIELD_CHARS = 64  # a number is never longer; csv's own limit would be a traceback at 131,072
+MAX_ABS_VALUE = 1e9  # s, m, rad: beyond it a float64 time loses the control period's precision
+TARGET_SLACK_RAD = 0.5  # a target this far outside a joint's limits is a unit or sign error
+
+
+def _number(text: str) -> float | None:
+    """The cell's value, or None unless it is a plain decimal number within +-MAX_ABS_VALUE."""
+    if len(text) > MAX_FIELD_CHARS or NUMBER.fullmatch(text) is None:
+        return None
+    value = float(text)
+    return value if abs(value) <= MAX_ABS_VALUE else None
 
 
 def read_csv_columns(path: Path) -> dict[str, np.ndarray]:
@@ -31,9 +51,12 @@ def read_csv_columns(path: Path) -> dict[str, np.ndarray]:
     is not a finite number is one error naming the file, the row and the column."""
     try:
         with path.open(newline="", encoding="utf-8") as handle:
-            rows = list(csv.reader(handle))
+            reader = csv.reader(handle)
+            rows = list(reader)
     except (OSError, UnicodeDecodeError) as exc:
         raise InvalidEpisode(f"{path}: cannot read ({getattr(exc, 'strerror', None) or exc})") from None
+    except csv.Error as exc:
+        raise InvalidEpisode(f"{path}:{reader.line_num}: not a CSV row ({exc})") from None
     if len(rows) < 3:
         raise InvalidEpisode(f"{path}: expected a header row and at least two samples")
     header = [name.strip() for name in rows[0]]
@@ -46,13 +69,12 @@ def read_csv_columns(path: Path) -> dict[str, np.ndarray]:
                 f"{path}:{number}: {len(row)} values: expected {len(header)}, one per column"
             )
         for column, text in enumerate(row):
-            try:
-                value = float(text)
-            except ValueError:
-                value = math.nan
-            if not math.isfinite(value):
+            value = _number(text)
+            if value is None:
+                shown = text if len(text) <= 24 else f"{text[:24]}..."
                 raise InvalidEpisode(
-                    f"{path}:{number}: {header[column]} = {text!r}: expected a finite number"
+                    f"{path}:{number}: {header[column]} = {shown!r}: expected a finite number "
+                    f"within +-{MAX_ABS_VALUE:g}"
                 )
             values[number - 2, column] = value
     return {name: values[:, i] for i, name in enumerate(header)}
@@ -78,9 +100,15 @@ def base_observations(poses: np.ndarray, control_hz: float, names: tuple[str, ..
 
 
 def episode_from_csv(
-    path: Path, model: RobotModel, control_hz: float, task: Task, terminated: bool = False
+    path: Path,
+    model: RobotModel,
+    control_hz: float,
+    task: Task,
+    terminated: bool = False,
+    max_steps: int = 100_000,
 ) -> Episode:
-    """The CSV's trial on the `control_hz` step grid of the robot `model` (its design as built)."""
+    """The CSV's trial on the `control_hz` step grid of the robot `model` (its design as built),
+    of at most `max_steps` steps (ingest.max_episode_steps)."""
     if model.description.control != "position":
         raise InvalidEpisode(
             f"{path}: {model.robot} is torque-controlled (a simulated task): a CSV trial gives "
@@ -98,6 +126,28 @@ def episode_from_csv(
     if np.any(np.diff(times) <= 0):
         row = int(np.argmax(np.diff(times) <= 0)) + 3
         raise InvalidEpisode(f"{path}:{row}: time = {times[row - 2]:g}: expected times that increase")
+    span_steps = (times[-1] - times[0]) * control_hz
+    if span_steps > max_steps:
+        raise InvalidEpisode(
+            f"{path}: the samples span {times[-1] - times[0]:g} s, {span_steps:.0f} steps at {control_hz:g} Hz: "
+            f"expected at most {max_steps} (ingest.max_episode_steps)"
+        )
+    norms = np.linalg.norm(np.stack([columns[c] for c in POSE_COLUMNS[3:]], axis=1), axis=1)
+    off = np.flatnonzero(np.abs(norms - 1.0) > QUATERNION_SLACK)
+    if len(off):
+        raise InvalidEpisode(
+            f"{path}:{off[0] + 2}: base/qx..qw has norm {norms[off[0]]:.4g}: expected a unit quaternion "
+            f"(within {QUATERNION_SLACK:g})"
+        )
+    for j, name in enumerate(names):
+        target = columns[f"{name}/target"]
+        low, high = model.lower_limits[j] - TARGET_SLACK_RAD, model.upper_limits[j] + TARGET_SLACK_RAD
+        outside = np.flatnonzero((target < low) | (target > high))
+        if len(outside):
+            raise InvalidEpisode(
+                f"{path}:{outside[0] + 2}: {name}/target = {target[outside[0]]:g}: expected within the "
+                f"joint's limits [{model.lower_limits[j]:.3f}, {model.upper_limits[j]:.3f}] rad (a unit or sign error?)"
+            )
     at = step_times(times, control_hz)
     if len(at) < 2:
         raise InvalidEpisode(f"{path}: the samples span less than one step at {control_hz:g} Hz")
@@ -122,6 +172,27 @@ def episode_from_csv(
         base_poses=poses.astype(np.float32),
         source=f"csv:{path.name}",
     )
+
+
+def write_checked(
+    csv_path: Path, out: Path, episode: Episode, metadata: dict[str, Any], layout: EpisodeLayout, task: Task
+) -> None:
+    """Write the episode file only once it passes the importer's own rules (read back from a
+    hidden sibling, then renamed into place): what from-csv writes, ingest-episodes takes."""
+    staging = out.with_name(f".{out.name}.checking")
+    write_episode_file(staging, episode, metadata, layout.control_hz, with_rewards=False)
+    try:
+        read_episode_file(staging, layout, task)
+    except InvalidEpisode as exc:
+        staging.unlink(missing_ok=True)
+        reason = str(exc).removeprefix(f"{staging}: ")
+        raise InvalidEpisode(
+            f"{csv_path}: the episode it gives would be refused by ingest-episodes: {reason}"
+        ) from None
+    except BaseException:
+        staging.unlink(missing_ok=True)
+        raise
+    os.replace(staging, out)
 
 
 def csv_metadata(
