@@ -55,9 +55,9 @@ class DeployedPolicy(nn.Module):
         stand = torch.tensor(model.stand_pose, dtype=torch.float32)  # a copy: the model's array is read-only
         self.register_buffer("design", torch.as_tensor(scaled_design, dtype=torch.float32)[None])
         self.register_buffer("stand", stand)
-        self.register_buffer("up", torch.as_tensor(model.action_high, dtype=torch.float32) - stand)
-        self.register_buffer("down", stand - torch.as_tensor(model.action_low, dtype=torch.float32))
-        self.register_buffer("max_step", torch.as_tensor(max_steps(model, control_hz), dtype=torch.float32))
+        self.register_buffer("up", torch.tensor(model.action_high, dtype=torch.float32) - stand)
+        self.register_buffer("down", stand - torch.tensor(model.action_low, dtype=torch.float32))
+        self.register_buffer("max_step", torch.tensor(max_steps(model, control_hz), dtype=torch.float32))
 
     def forward(self, observation: torch.Tensor, previous_targets: torch.Tensor) -> torch.Tensor:
         return self._targets(self.actor.deterministic(self._network_input(observation)), previous_targets)
