@@ -22,6 +22,7 @@ smoke() {
 }
 smoke buffer_rebuild --transitions 20000
 smoke design_opt --reference-iterations 1 --iterations 3
+smoke description_parse --sizes 100,200
 smoke export_parts --repeats 1
 smoke hebi_loop --steps 100
 smoke ingest --files 6

@@ -23,6 +23,16 @@ from coadapt_lab.robots.tasks import TASKS
 SHAPES = ("box", "cylinder", "sphere", "tube", "capsule")
 CONTROLS = ("position", "torque")  # what an action commands: joint targets, or joint torques
 SIZE_LENGTHS = {"box": 3, "cylinder": 2, "sphere": 1, "capsule": 1}
+# physical bounds of a description's numbers: beyond them a value is a typo or a unit error
+MAX_EXTENT_M = 10.0  # m: any size, offset, origin or length
+MIN_PART_KG, MAX_PART_KG = 1e-6, 1e4
+MAX_DENSITY = 1e5  # kg/m^3 (osmium is 22,600)
+MAX_ANGLE_RAD = 2 * math.pi  # a joint limit
+MOUNT_MARGIN_M = 0.1  # a limb's mount lies within its mount link's parts, grown by this
+ACTUATOR_BOUNDS = {
+    "mass": 100.0, "peak_torque": 1e4, "effort_limit": 1e4, "position_kp": 1e5, "damping": 1e4,
+    "max_speed": 1e3, "radius": MAX_EXTENT_M, "length": MAX_EXTENT_M,
+}  # fmt: skip
 # base value -> unit: body-frame velocity, Euler angles and z; the world-frame speeds and pitch
 # rate of a planar body (docs/conventions.md)
 BASE_OBSERVABLES = {
@@ -204,10 +214,25 @@ class RobotDescription:
 
 
 class _Reader:
-    """Typed access to one TOML table, failing with the file, line and key."""
+    """Typed access to one TOML table, failing with the file, line and key. Every key the parser
+    asks for is noted, so a key it never asks for is found afterwards (`unknown_keys`)."""
 
-    def __init__(self, path: Path, text: str, table: dict[str, Any], where: str, anchor: str | None):
+    def __init__(
+        self, path: Path, text: str, table: dict[str, Any], where: str, anchor: str | None,
+        registry: list[_Reader] | None = None,
+    ):  # fmt: skip
         self.path, self.text, self.table, self.where, self.anchor = path, text, table, where, anchor
+        self.asked: set[str] = set()
+        self.registry = registry if registry is not None else []
+        self.registry.append(self)
+
+    def take_all(self) -> dict[str, Any]:
+        """The table as it is, every key taken (a section checked elsewhere, as [defaults])."""
+        self.asked |= set(self.table)
+        return dict(self.table)
+
+    def unknown_keys(self) -> list[str]:
+        return [key for key in self.table if key not in self.asked]
 
     def line(self, key: str | None = None) -> int:
         """The line of `key` after the entry's anchor (its `name = ...` line), else of the anchor."""
@@ -229,16 +254,21 @@ class _Reader:
         return ConfigError(f"{self.path}:{self.line(key)}: {label}{value}: expected {expected}")
 
     def has(self, key: str) -> bool:
+        self.asked.add(key)
         return key in self.table
 
     def get(self, key: str, default: Any = ...) -> Any:
+        self.asked.add(key)
         if key not in self.table:
             if default is ...:
                 raise ConfigError(f"{self.path}:{self.line()}: {self.where}: missing key {key!r}")
             return default
         return self.table[key]
 
-    def number(self, key: str, default: Any = ..., positive: bool = False, low: float | None = None) -> float:
+    def number(
+        self, key: str, default: Any = ..., positive: bool = False, low: float | None = None,
+        high: float | None = None,
+    ) -> float:  # fmt: skip
         value = self.get(key, default)
         if value is None:
             return value
@@ -248,6 +278,8 @@ class _Reader:
             raise self.fail(key, "a positive number")
         if low is not None and value < low:
             raise self.fail(key, f"a number >= {low:g}")
+        if high is not None and value > high:
+            raise self.fail(key, f"a number <= {high:g}")
         return float(value)
 
     def text_value(self, key: str, default: Any = ...) -> str:
@@ -262,14 +294,17 @@ class _Reader:
             raise self.fail(key, "true or false")
         return value
 
-    def vector(self, key: str, n: int, default: Any = ..., positive: bool = False) -> tuple[float, ...]:
+    def vector(
+        self, key: str, n: int, default: Any = ..., positive: bool = False, bound: float = MAX_EXTENT_M
+    ) -> tuple[float, ...]:
         value = self.get(key, default)
         ok = isinstance(value, list) and len(value) == n
         ok = ok and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and abs(v) <= bound
+            for v in value
         )
         if not ok or (positive and min(value) <= 0):
-            raise self.fail(key, f"a list of {n} {'positive ' if positive else ''}numbers")
+            raise self.fail(key, f"a list of {n} {'positive ' if positive else ''}numbers within +-{bound:g}")
         return tuple(float(v) for v in value)
 
     def tables(self, key: str) -> list[dict[str, Any]]:
@@ -281,7 +316,16 @@ class _Reader:
     def child(self, table: Any, where: str, anchor: str | None = None) -> _Reader:
         if not isinstance(table, dict):
             raise self.fail(None, f"[{where}] to be a table")
-        return _Reader(self.path, self.text, table, where, anchor or self.anchor)
+        return _Reader(self.path, self.text, table, where, anchor or self.anchor, self.registry)
+
+
+def _reach(link: LinkSpec) -> float:
+    """How far from the link's origin its parts reach (m): a bound on where a limb can mount."""
+    reach = 0.0
+    for part in link.parts:
+        half = math.sqrt(sum(v * v for v in part.size)) / 2 if part.shape == "box" else max(part.size)
+        reach = max(reach, math.sqrt(sum(v * v for v in part.origin)) + half + (part.length or 0.0))
+    return reach
 
 
 def _reflect_axis(axis: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -315,7 +359,7 @@ class _Parser:
         head = self.top.child(self.top.get("robot"), "robot")
         self.actuators = self._actuators()
         self.densities = {
-            name: self.top.child(table, f"materials.{name}").number("density", positive=True)
+            name: self.top.child(table, f"materials.{name}").number("density", low=1.0, high=MAX_DENSITY)
             for name, table in self.top.get("materials", {}).items()
         }
         links: list[LinkSpec] = [self._link(t, None, False, None) for t in self.top.tables("links")]
@@ -346,6 +390,11 @@ class _Parser:
             mount_link = next((link for link in links if link.name == mount), None)
             if mount_link is None:
                 raise limb.fail("mount", "a link defined before the limb")
+            reach = _reach(mount_link) + MOUNT_MARGIN_M
+            if radius > reach:
+                raise limb.fail(
+                    "mount_radius", f"a mount on the body: at most {reach:.3f} m from {mount}'s centre"
+                )
             links[links.index(mount_link)] = LinkSpec(
                 mount_link.name, mount_link.parts + tuple(mount_parts), mount_link.fabricated,
                 mount_link.limb, mount_link.group,
@@ -380,8 +429,16 @@ class _Parser:
             task=self._task(),
             defaults=self._defaults(),
         )
+        self._check_unique(description)
         self._check_tree(description)
         self._check_parameters(description)
+        for reader in self.top.registry:
+            for key in reader.unknown_keys():
+                asked = sorted(reader.asked) or ["none"]
+                raise ConfigError(
+                    f"{self.path}:{reader.line(key)}: {reader.where}.{key}: unknown key: expected one of "
+                    f"{', '.join(asked)}"
+                )
         if inertials == "mjcf-loader":
             for link in description.links:
                 for part in link.parts:
@@ -433,7 +490,8 @@ class _Parser:
     def _defaults(self) -> Defaults:
         reader = self.top.child(self.top.get("defaults", {}), "defaults")
         sections = {
-            name: dict(reader.child(table, f"defaults.{name}").table) for name, table in reader.table.items()
+            name: reader.child(table, f"defaults.{name}").take_all()
+            for name, table in reader.take_all().items()
         }
         return Defaults(sections, self.path)
 
@@ -464,6 +522,7 @@ class _Parser:
                         0.0 if key in optional else ...,
                         low=0.0,
                         positive=key not in ("damping", *optional),
+                        high=ACTUATOR_BOUNDS[key],
                     )
                     for key in (
                         "mass",
@@ -505,7 +564,7 @@ class _Parser:
                 size = p.vector("size", SIZE_LENGTHS[shape], positive=True)
             if shape == "capsule":
                 length = p.number("length", None, positive=True)
-            mass = p.number("mass", None, positive=True)
+            mass = p.number("mass", None, positive=True, low=MIN_PART_KG, high=MAX_PART_KG)
             density = None
             if mass is None:
                 material = p.text_value("material")
@@ -566,9 +625,11 @@ class _Parser:
         if mirrored:
             axis = _reflect_axis(axis)
             origin = origin if at_mount else _reflect_point(origin)
-        lower, upper = reader.number("lower"), reader.number("upper")
+        lower, upper = reader.number("lower", low=-MAX_ANGLE_RAD), reader.number("upper", high=MAX_ANGLE_RAD)
         if not lower < upper:
             raise reader.fail("upper", f"more than lower ({lower:g})")
+        if not lower <= reader.number("stand") <= upper:
+            raise reader.fail("stand", f"within the joint's limits [{lower:g}, {upper:g}]")
         return JointSpec(
             f"{limb}/{local}" if limb else local, parent, qualified("child"), origin, yaw, pitch,
             reader.number("at", None), axis, lower, upper, reader.number("stand"),
@@ -601,6 +662,10 @@ class _Parser:
             targets.append(DesignTarget(element, attribute, scale))
         if not targets:
             raise reader.fail("sets", "at least one 'LINK.length' or 'JOINT.offset' target")
+        if any(t.attribute == "length" for t in targets) and not (
+            0 < low * scale and high * scale <= MAX_EXTENT_M
+        ):
+            raise reader.fail("low", f"a length above 0 (it sets a length; at most {MAX_EXTENT_M:g} m)")
         return ParameterSpec(
             name,
             unit,
@@ -611,9 +676,26 @@ class _Parser:
             tuple(targets),
         )
 
+    def _check_unique(self, d: RobotDescription) -> None:
+        """Links, joints, limbs and design parameters each named once."""
+        for kind, names in (
+            ("link", [link.name for link in d.links]),
+            ("joint", [joint.name for joint in d.joints]),
+            ("limb", [limb.name for limb in d.limbs]),
+            ("design parameter", [parameter.name for parameter in d.parameters]),
+        ):
+            seen: set[str] = set()
+            for name in names:
+                if name in seen:
+                    line = _Reader(self.path, self.text, {}, "", name.rpartition("/")[2]).line()
+                    raise ConfigError(
+                        f"{self.path}:{line}: two {kind}s are named {name!r}: expected each name once"
+                    )
+                seen.add(name)
+
     def _check_tree(self, d: RobotDescription) -> None:
         """Every joint joins two known links; every link but the root has one parent; no cycles."""
-        names = [link.name for link in d.links]
+        names = {link.name for link in d.links}
         if d.root not in names:
             raise ConfigError(
                 f"{self.path}:{self.top.line('root')}: robot.root = {d.root!r}: expected a link name"
@@ -627,15 +709,17 @@ class _Parser:
             if joint.child in parent_of or joint.child == d.root:
                 raise ConfigError(f"{self.path}: link {joint.child} has two parents (or is the root)")
             parent_of[joint.child] = joint.parent
+        connected = {d.root}  # links whose chain of parents reaches the root: each walked once
         for name in names:
-            seen, current = set(), name
-            while current in parent_of:
-                if current in seen:
+            path, current = [], name
+            while current not in connected:
+                if current not in parent_of:
+                    raise ConfigError(f"{self.path}: link {name} is not connected to the root {d.root}")
+                if current in path:
                     raise ConfigError(f"{self.path}: the joints form a cycle through link {current}")
-                seen.add(current)
+                path.append(current)
                 current = parent_of[current]
-            if current != d.root:
-                raise ConfigError(f"{self.path}: link {name} is not connected to the root {d.root}")
+            connected.update(path)
 
     def _check_parameters(self, d: RobotDescription) -> None:
         links = {link.name for link in d.links}
@@ -643,6 +727,9 @@ class _Parser:
             f"{link.name}.{p.name}" for link in d.links for p in link.parts if p.shape == "capsule" and p.name
         }
         joints = {joint.name for joint in d.joints}
+        placed_along = {
+            joint.parent for joint in d.joints if joint.at is not None
+        }  # joints at a fraction of a length
         set_lengths = set()
         for parameter in d.parameters:
             for target in parameter.sets:
@@ -661,7 +748,7 @@ class _Parser:
                 or (p.shape == "capsule" and p.length is None and f"{link.name}.{p.name}" not in set_lengths)
                 for p in link.parts
             )  # fmt: skip
-            needs_length |= any(j.parent == link.name and j.at is not None for j in d.joints)
+            needs_length |= link.name in placed_along
             if needs_length and link.name not in set_lengths:
                 raise ConfigError(
                     f"{self.path}: link {link.name} places parts along its length, but no design parameter sets it"
