@@ -321,3 +321,19 @@ def test_ctrl_c_during_an_evaluation_says_it_was_dropped(lab):
     assert "interrupted: the evaluation in flight was dropped" in stderr and "Traceback" not in stderr
     with open_project(lab.root) as project:
         assert [e.purpose for e in project.store.episode_summaries()] == ["train"]
+
+
+def test_an_evaluation_a_stop_left_owed_runs_first_and_finishes_the_design(lab):
+    """A kill or Ctrl-C between a design's last training episode and its evaluation left the
+    design without it, and `run` moved on to the next design: the evaluation is owed, run first
+    by the next trials, and the design is finished only with it."""
+    from coadapt_lab.propose.schedule import evaluations_owed, finished_designs
+
+    lab = configure(lab, schedule__eval_every=0, schedule__episodes_initial_design=2)
+    trials(lab, 2)  # as if stopped before the evaluation
+    lab = configure(lab, schedule__eval_every=2)
+    assert evaluations_owed(lab, 1) == 1 and finished_designs(lab) == []
+    report = trials(lab, 0)
+    assert [e["purpose"] for e in report.episodes] == ["eval"]
+    assert evaluations_owed(lab, 1) == 0 and finished_designs(lab) == [1]
+    assert [e["purpose"] for e in trials(lab, 0).episodes] == []  # owed once, run once

@@ -49,8 +49,22 @@ def next_slot(designs: list[DesignRow], schedule: ScheduleConfig) -> Slot:
     return Slot("exploit" if k % 2 == 0 else "explore", schedule.n_initial_designs + k)
 
 
+def evaluations_owed(project: Project, design_id: int) -> int:
+    """Evaluations the schedule owes a design: one after every `eval_every` training episodes,
+    less those stored (a kill or Ctrl-C between a training episode and its evaluation leaves one
+    owed, run first by the next trials)."""
+    every = project.config.schedule.eval_every
+    if not every:
+        return 0
+    summaries = project.store.episode_summaries(design_id)
+    trained = sum(1 for s in summaries if s.purpose == "train")
+    evaluated = sum(1 for s in summaries if s.purpose == "eval")
+    return max(0, trained // every - evaluated)
+
+
 def finished_designs(project: Project) -> list[int]:
-    """Designs of the schedule whose training episodes reached their budget."""
+    """Designs of the schedule whose training episodes reached their budget, with every
+    evaluation they are owed."""
     counts, schedule = project.store.counts(), project.config.schedule
     return [
         row.id
@@ -58,4 +72,5 @@ def finished_designs(project: Project) -> list[int]:
         if row.origin in (*SCHEDULED_ORIGINS, "baseline")
         and row.status not in ("abandoned", "infeasible")
         and counts.get(row.id, (0, 0, None))[0] >= episode_budget(row.origin, schedule)
+        and not evaluations_owed(project, row.id)
     ]

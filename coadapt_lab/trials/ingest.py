@@ -267,8 +267,16 @@ class _TrialRun:
     report: TrialReport = field(default_factory=TrialReport)
 
     def trials(self, n_episodes: int, train: bool) -> None:
-        """Stops early, the report saying why, at a Ctrl-C or a safety stop."""
+        """The evaluation a stop left owed first, then the trials; stops early, the report
+        saying why, at a Ctrl-C or a safety stop."""
+        from coadapt_lab.propose.schedule import evaluations_owed
+
         schedule = self.project.config.schedule
+        if evaluations_owed(self.project, self.row.id):
+            if not self._evaluation(
+                _trial_seed(self.project, self.row.id, self.project.store.next_episode_id())
+            ):
+                return
         for _ in range(n_episodes):
             if not self._wait_for_training(1, "it was more than one episode behind"):
                 return

@@ -22,7 +22,7 @@ from coadapt_lab.fabrication.parts import segment_masses
 from coadapt_lab.project.config import episode_budget
 from coadapt_lab.project.directory import Project
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
-from coadapt_lab.propose.schedule import finished_designs
+from coadapt_lab.propose.schedule import evaluations_owed, finished_designs
 from coadapt_lab.review.recording import episode_recorder, record_proposals, recording_on, refresh_proposals
 from coadapt_lab.trials.ingest import run_trials
 
@@ -95,9 +95,11 @@ def run_coadaptation(
 
 
 def _unfinished_current(project: Project) -> Any:
-    """The current design if it has some but not all of its episodes (an interrupted run)."""
+    """The current design if it has some but not all of its episodes, or an evaluation it is
+    owed (an interrupted run)."""
     row = project.store.current_design()
     if row is None:
         return None
     done = project.store.counts().get(row.id, (0, 0, None))[0]
-    return row if 0 < done < episode_budget(row.origin, project.config.schedule) else None
+    budget = episode_budget(row.origin, project.config.schedule)
+    return row if 0 < done < budget or (done and evaluations_owed(project, row.id)) else None
