@@ -90,14 +90,22 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
     if address:
         check_reachable(address)
         check_joinable(address)
-    ray.init(
-        address=address,
-        num_cpus=None if address else num_cpus,
-        include_dashboard=False,
-        log_to_driver=False,
-        logging_level=logging.ERROR,
-        configure_logging=True,
-    )
+    try:
+        ray.init(
+            address=address,
+            num_cpus=None if address else num_cpus,
+            include_dashboard=False,
+            log_to_driver=False,
+            logging_level=logging.ERROR,
+            configure_logging=True,
+        )
+    except Exception as exc:  # Ray's own start-up errors are of many kinds, none a lab's to read
+        first = (str(exc).strip().splitlines() or [""])[0][:160]
+        where = f"join the Ray cluster at {address}" if address else "start a local Ray"
+        raise LabError(
+            f"could not {where} ({type(exc).__name__}: {first}); a study killed moments ago may "
+            "still hold Ray's processes: wait a few seconds or run `ray stop`, then run the same command again"
+        ) from None
     try:
         yield ray
     finally:

@@ -252,3 +252,22 @@ def test_the_simulation_baseline_on_ray_actors_equals_the_serial_path(tmp_path):
     assert parallel == serial
     assert parallel_details["predicted_objective"] == serial_details["predicted_objective"]
     assert parallel_details["simulated_episodes"] == serial_details["simulated_episodes"] > 0
+
+
+def test_a_ray_that_cannot_start_is_one_line_with_what_to_do(monkeypatch):
+    """Right after a kill -9 of a study, Ray's start can time out ("The current node timed out
+    during startup"): one line saying what to do, not Ray's traceback."""
+    import ray
+
+    from coadapt_lab.ray_session import ray_session
+
+    def timed_out(**options):
+        raise Exception("The current node timed out during startup. This could happen because ...\nmore")
+
+    monkeypatch.setattr(ray, "init", timed_out)
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    with pytest.raises(
+        LabError, match=r"could not start a local Ray \(Exception: The current node timed out"
+    ):
+        with ray_session(num_cpus=1):
+            pass
