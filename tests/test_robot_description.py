@@ -155,7 +155,7 @@ def cited_line(tmp_path, message):
             'control = "velocity"\nmass = 0.2\npeak_torque',
             ["actuators.servo.control", "torque"],
         ),
- 
+
         # issue 36: every key known, every name unique, every number physical
         ("mass = 1.0", "mass = 1e308", ["links.parts.mass", "<= 10000"]),
         ("mass = 1.0", "mass = 1e-300", ["links.parts.mass", ">= 1e-06"]),
