@@ -413,8 +413,16 @@ def _edited(path, row, column_name, value):
         (3, "base/qw", "0", (":5: base/qx..qw has norm 0: expected a unit quaternion",)),
         (3, "leg1/elbow/position", "10", ("would be refused by ingest-episodes", "leg1/elbow")),
     ],
-    ids=["span-1e7-s", "huge-field", "underscore", "1e308", "time-1e17", "target-100-rad", "zero-quaternion",
-         "position-10-rad"],  # fmt: skip
+    ids=[
+        "span-1e7-s",
+        "huge-field",
+        "underscore",
+        "1e308",
+        "time-1e17",
+        "target-100-rad",
+        "zero-quaternion",
+        "position-10-rad",
+    ],  # fmt: skip
 )
 def test_a_hostile_csv_is_one_line_and_writes_nothing(lab, tmp_path, row, column, value, needles):
     root, episode = lab

@@ -155,14 +155,17 @@ def cited_line(tmp_path, message):
             'control = "velocity"\nmass = 0.2\npeak_torque',
             ["actuators.servo.control", "torque"],
         ),
-
         # issue 36: every key known, every name unique, every number physical
         ("mass = 1.0", "mass = 1e308", ["links.parts.mass", "<= 10000"]),
         ("mass = 1.0", "mass = 1e-300", ["links.parts.mass", ">= 1e-06"]),
         ("low = 0.1", "low = -0.1", ["design.low", "a length above 0"]),
         ("stand = 0.0", "stand = 2.0", ["joints.stand", "within the joint's limits"]),
         ("mount_radius = 0.1", "mount_radius = 7.0", ["limbs.mount_radius", "a mount on the body"]),
-        ("fall_height = 0.03", "fall_hieght = 0.05\nfall_height = 0.03", ["task.fall_hieght", "a parameter of"]),
+        (
+            "fall_height = 0.03",
+            "fall_hieght = 0.05\nfall_height = 0.03",
+            ["task.fall_hieght", "a parameter of"],
+        ),
         ("density = 1240.0", "colour = 'red'\ndensity = 1240.0", ["materials.pla.colour", "unknown key"]),
         ('shape = "box"', 'rpy_deg = [0, 0, 90]\nshape = "box"', ["links.parts.rpy_deg", "unknown key"]),
         ('unit = "m"', 'units = "m"\nunit = "m"', ["design.units", "unknown key"]),
@@ -181,7 +184,11 @@ def test_two_design_parameters_or_links_with_one_name_are_refused(tmp_path):
     second = SMALL[SMALL.index("[[design]]") :]
     message = error_of(tmp_path, second, second + "\n" + second)
     assert "two design parameters are named 'bar_length'" in message
-    message = error_of(tmp_path, '[templates.arm]', '[[links]]\nname = "body"\n[[links.parts]]\nshape = "sphere"\nsize = [0.01]\nmass = 0.1\n\n[templates.arm]')
+    message = error_of(
+        tmp_path,
+        "[templates.arm]",
+        '[[links]]\nname = "body"\n[[links.parts]]\nshape = "sphere"\nsize = [0.01]\nmass = 0.1\n\n[templates.arm]',
+    )
     assert "two links are named 'body'" in message
 
 

@@ -653,7 +653,10 @@ class _Parser:
         if unit == "×" and not reader.has("scale"):
             raise reader.fail("unit", "a `scale` with a factor (×): the length one unit sets, in m")
         targets = []
-        for item in reader.get("sets"):
+        sets = reader.get("sets")
+        if not isinstance(sets, list) or not all(isinstance(item, str) for item in sets):
+            raise reader.fail("sets", "a list of 'LINK.length', 'LINK.PART.length' or 'JOINT.offset' targets")
+        for item in sets:
             element, _, attribute = str(item).rpartition(".")
             if attribute not in DESIGN_ATTRIBUTES or not element:
                 raise reader.fail(
