@@ -225,3 +225,30 @@ def test_bad_input_is_refused_and_nothing_is_written(project, tmp_path):
         broken.write_text(text.replace(*change, 1))
         assert_user_error(run_cli("export-parts", "--template", str(broken), "-p", root), *needles)
     assert list((project.root / "parts").iterdir()) == [] and not (tmp_path / "policy.onnx").exists()
+
+
+@pytest.mark.parametrize("mode", ["solid", "tube"])
+def test_a_new_designs_bom_reuses_exactly_the_parts_a_built_design_already_has(space, tmp_path, mode):
+    """Front upper segments 5 cm longer: in solid mode their printed parts change and every
+    other print is the built design's; in tube mode every printed end stays (the same shape,
+    only placed elsewhere along the segment) and only the front upper tubes are cut anew."""
+    built_design = space.original()
+    _, built = write_parts(built_design, "design-0001", "daisy", tmp_path / "built", mode=mode)
+    longer = space.from_mapping(
+        {"front_upper": built_design.as_dict()["front_upper"] + 0.05}, base=built_design
+    )
+    _, bom = write_parts(
+        longer, "design-0002", "daisy", tmp_path / "new", mode=mode, built=("design-0001", built)
+    )
+    reuse = bom["reuse"]
+    reused = {row["file"] for row in reuse["printed"]}
+    printed = {row["file"] for row in bom["printed"]}
+    if mode == "solid":
+        assert printed - reused == {f for f in printed if f.startswith("front-upper")} != set()
+    else:
+        assert reused == printed
+        assert {t["part"] for t in reuse["tube_stock"]} == {t["part"] for t in bom["tube_stock"]} - {
+            "front-upper"
+        }
+    assert reuse["prints_needed"] == sum(r["quantity"] for r in bom["printed"] if r["file"] not in reused)
+    assert "## Already built: the parts of design-0001 to reuse" in (tmp_path / "new" / "bom.md").read_text()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 from rich.table import Table
@@ -59,8 +59,16 @@ def export_parts(
         refuse_replacing(
             folder, folder_holding("bom.json", "assembly.glb"), force, folder=True
         )  # it replaces the folder
+        built = _built_design_bom(opened, row.id)
         parts, bom = write_parts(
-            design, row.label, opened.config.project.robot, folder, fmt, mode, SegmentTemplate.load(template)
+            design,
+            row.label,
+            opened.config.project.robot,
+            folder,
+            fmt,
+            mode,
+            SegmentTemplate.load(template),
+            built,
         )
         record_exported_masses(opened, row, segment_masses(parts), mode)
     too_big = sorted({r["part"] for r in bom["printed"] if not r["fits_bed"]})
@@ -85,4 +93,26 @@ def export_parts(
     out.print(f"fasteners: {fasteners}")
     if bom["tube_stock"]:
         out.print(f"tube stock: {bom['tube_stock_total_mm']:g} mm in all (with kerf)")
+    reuse = bom.get("reuse")
+    if reuse:
+        out.print(
+            f"reuse from {reuse['from']}: {reuse['prints_reused']} prints and {reuse['cuts_reused']} tube cuts are "
+            f"the same; print {reuse['prints_needed']} ({reuse['filament_kg_saved']:g} kg of filament saved), bom.md lists them"
+        )
     out.print(f"{row.label}: parts written to {folder}")
+
+
+def _built_design_bom(project: Any, design_id: int) -> tuple[str, dict[str, Any]] | None:
+    """The newest other design the lab has built (it has trials) whose parts were exported, and
+    its BOM: the parts a new design can take from it."""
+    import json
+
+    counts = project.store.counts()
+    for row in sorted(project.store.designs(), key=lambda r: r.id, reverse=True):
+        path = project.parts_dir / row.label / "bom.json"
+        if row.id != design_id and counts.get(row.id, (0, 0, None))[0] and path.is_file():
+            try:
+                return row.label, json.loads(path.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                continue  # an unreadable BOM offers nothing to reuse
+    return None

@@ -4,8 +4,12 @@ the assembly order, as CSV, Markdown and JSON."""
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 from typing import Any
+
+import numpy as np
+import trimesh
 
 from coadapt_lab.fabrication.parts import Part
 from coadapt_lab.fabrication.template import SegmentTemplate
@@ -27,6 +31,7 @@ def bill_of_materials(
             "orientation": template.orientation,
             "mass_kg": round(mesh.volume * 1e-9 * template.print_density, 4),
             "fits_bed": p.fits_bed(template.bed),
+            "shape_sha256": shape_hash(mesh),
         }
         for p in parts
         for stem, mesh in sorted(p.meshes.items())
@@ -89,6 +94,43 @@ def bill_of_materials(
     }
 
 
+def shape_hash(mesh: trimesh.Trimesh) -> str:
+    """The part's shape wherever it sits (its corner moved to the origin, to 0.1 um): equal for
+    two prints that come out the same, so a part a built design already has is printed once."""
+    vertices = np.round(mesh.vertices - mesh.bounds[0], 4) + 0.0  # + 0.0: no negative zeros
+    digest = hashlib.sha256(vertices.astype("<f8").tobytes())
+    digest.update(np.asarray(mesh.faces, dtype="<i8").tobytes())
+    return digest.hexdigest()
+
+
+def reuse_from_built(bom: dict[str, Any], built: dict[str, Any], built_label: str) -> dict[str, Any]:
+    """What of this design's BOM the built design's already is: printed parts of the same shape
+    and tubes of the same profile and cut, with what printing and cutting only the rest saves."""
+    built_prints = {row.get("shape_sha256"): row for row in built.get("printed", [])}
+    printed = [
+        {"file": row["file"], "same_as": built_prints[row["shape_sha256"]]["file"],
+         "quantity": min(row["quantity"], built_prints[row["shape_sha256"]]["quantity"]), "mass_kg": row["mass_kg"]}
+        for row in bom["printed"]
+        if row["shape_sha256"] in built_prints
+    ]  # fmt: skip
+    built_tubes = {(t["profile"], t["cut_length_mm"]): t for t in built.get("tube_stock", [])}
+    tubes = [
+        {"part": t["part"], "cut_length_mm": t["cut_length_mm"],
+         "quantity": min(t["quantity"], built_tubes[(t["profile"], t["cut_length_mm"])]["quantity"])}
+        for t in bom["tube_stock"]
+        if (t["profile"], t["cut_length_mm"]) in built_tubes
+    ]  # fmt: skip
+    return {
+        "from": built_label,
+        "printed": printed,
+        "tube_stock": tubes,
+        "prints_reused": sum(r["quantity"] for r in printed),
+        "prints_needed": sum(r["quantity"] for r in bom["printed"]) - sum(r["quantity"] for r in printed),
+        "filament_kg_saved": round(sum(r["quantity"] * r["mass_kg"] for r in printed), 4),
+        "cuts_reused": sum(t["quantity"] for t in tubes),
+    }
+
+
 def assembly_order(parts: list[Part], template: SegmentTemplate, mode: str) -> list[str]:
     steps = []
     if mode == "tube":
@@ -105,7 +147,7 @@ def assembly_order(parts: list[Part], template: SegmentTemplate, mode: str) -> l
         f"Bolt each upper segment's distal plate to the housing of the next actuator, with "
         f"{template.housing.bolt_count} x {template.housing.screw} {template.housing.screw_length:g} mm.",
         "A right-hand (mirrored) leg takes the same part turned over.",
-        "Set the joint-limit offsets in the controller (software, listed below); then record the "
+        "Set the joint-limit offsets in the controller (software, listed above); then record the "
         "measured lengths with `coadapt-lab design as-built`.",
     ]
     return steps
@@ -148,6 +190,8 @@ def _table(rows: list[dict[str, Any]], columns: list[str]) -> list[str]:
             if value is True
             else "no"
             if value is False
+            else "-"
+            if value is None
             else str(value)
         )
 
@@ -177,6 +221,20 @@ def bom_md(bom: dict[str, Any], label: str, template: SegmentTemplate) -> bytes:
         *_table(bom["printed"], ["file", "quantity", "infill_percent", "mass_kg", "fits_bed"]),
     ]
     lines += ["", f"Orientation: {template.orientation}."]
+    reuse = bom.get("reuse")
+    if reuse:
+        lines += [
+            "",
+            f"## Already built: the parts of {reuse['from']} to reuse",
+            "",
+            f"{reuse['prints_reused']} of {reuse['prints_reused'] + reuse['prints_needed']} prints are the shape of a "
+            f"part {reuse['from']} has (print only the other {reuse['prints_needed']}: {reuse['filament_kg_saved']:g} kg "
+            f"of filament saved), and {reuse['cuts_reused']} tube cuts its length:",
+            "",
+            *_table(reuse["printed"], ["file", "same_as", "quantity"]),
+        ]
+        if reuse["tube_stock"]:
+            lines += ["", *_table(reuse["tube_stock"], ["part", "cut_length_mm", "quantity"])]
     if not all(r["fits_bed"] for r in bom["printed"]):
         lines += [
             f"Some parts do not fit the {' x '.join(f'{v:g}' for v in template.bed)} mm bed: use `--mode tube`."

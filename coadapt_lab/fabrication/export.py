@@ -20,7 +20,7 @@ import trimesh
 
 from coadapt_lab.errors import LabError
 from coadapt_lab.fabrication.assembly import assembly_problems, assembly_scene
-from coadapt_lab.fabrication.bom import bill_of_materials, bom_csv, bom_md
+from coadapt_lab.fabrication.bom import bill_of_materials, bom_csv, bom_md, reuse_from_built
 from coadapt_lab.fabrication.parts import Part, design_parts
 from coadapt_lab.fabrication.template import FORMATS, SegmentTemplate
 from coadapt_lab.robots.designs import Design
@@ -35,10 +35,12 @@ def write_parts(
     fmt: str = "stl",
     mode: str = "solid",
     template: SegmentTemplate | None = None,
+    built: tuple[str, dict[str, Any]] | None = None,
 ) -> tuple[list[Part], dict[str, Any]]:
     """Build everything and check the assembly first, then write into a temporary folder and swap
     it into place: an error writes nothing and a reader never sees half the parts. Returns the
-    parts and the bill of materials (with the assembly check's problems)."""
+    parts and the bill of materials (with the assembly check's problems, and with `built`, the
+    label and BOM of a design the lab has built, what of it to reuse)."""
     if fmt not in FORMATS:
         raise LabError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
     if out_dir.exists() and not out_dir.is_dir():
@@ -48,6 +50,8 @@ def write_parts(
     model = RobotModel(design, robot)
     bom = bill_of_materials(parts, template, model, mode)
     bom["assembly_problems"] = assembly_problems(model, parts, template)
+    if built is not None:
+        bom["reuse"] = reuse_from_built(bom, built[1], built[0])
     files = {
         f"{stem}.{fmt}": _mesh_bytes(mesh, fmt) for p in parts for stem, mesh in sorted(p.meshes.items())
     }
