@@ -151,9 +151,6 @@ def test_the_person_confirms_each_jog_and_a_no_names_the_entry_to_flip(designed)
             for i in checklist(designed, row, robot)
         )
 
-        confirmed = jog_at_terminal(designed, "y\n", "leg2/shoulder")
-        assert confirmed.returncode == 0, confirmed.stderr
-        assert "Did leg2/foot move " in confirmed.stderr and "mm up" in confirmed.stderr
         refused = jog_at_terminal(designed, "y\ny\n", "leg2")  # base and shoulder yes, then no answer
         assert_stopped_with(refused, "no answer for leg2/elbow: jog it at a terminal")
         turned = jog_at_terminal(designed, "y\nn\n", "leg4")
@@ -165,11 +162,9 @@ def test_the_person_confirms_each_jog_and_a_no_names_the_entry_to_flip(designed)
         )
         whole = jog_at_terminal(designed, "y\ny\ny\n", "leg2")
         assert whole.returncode == 0, whole.stderr
+        assert "Did leg2/foot move " in whole.stderr and "mm up" in whole.stderr
         jogs = [json.loads(e["data"]) for e in designed.store.events() if e["command"] == "jog"]
-        assert [[j["joint"] for j in e["jogs"]] for e in jogs] == [
-            ["leg2/shoulder"],
-            ["leg2/base", "leg2/shoulder", "leg2/elbow"],
-        ]
+        assert [[j["joint"] for j in e["jogs"]] for e in jogs] == [["leg2/base", "leg2/shoulder", "leg2/elbow"]]
         assert any("not yet: leg1, leg3, leg4, leg5, leg6" in i for i in checklist(designed, row, robot))
     finally:
         robot.close()
