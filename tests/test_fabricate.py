@@ -73,8 +73,8 @@ def test_bolt_holes_are_open_and_the_material_around_them_is_there(space, mode):
     mesh = next(iter(upper.meshes.values())) if mode == "solid" else None
     g = upper.geometry
     for interface, at_x, part_mesh in (
-        (TEMPLATE.output, 0.0, mesh or upper.meshes["front-upper-proximal-x2"]),
-        (TEMPLATE.housing, g.length, mesh or upper.meshes["front-upper-housing-x2"]),
+        (TEMPLATE.output, 0.0, mesh or upper.meshes["front-upper-proximal"]),
+        (TEMPLATE.housing, g.length, mesh or upper.meshes["front-upper-housing"]),
     ):
         for x, z in bolt_positions(interface, at_x):
             assert not _hits(part_mesh, [x, -200, z], [0, 1, 0]), (interface.kind, x, z)
@@ -110,7 +110,7 @@ def test_sockets_take_the_tube_with_the_templates_clearance(space, retention, ga
     (lower,) = [
         p for p in design_parts(space.original(), "daisy", template, "tube") if p.name == "front-lower"
     ]
-    socket = lower.meshes["front-lower-proximal-x2"]
+    socket = lower.meshes["front-lower-proximal"]
     middle = lower.tube_span[0] + template.socket_depth / 2
     # from the tube's axis downwards (away from the set-screw hole): the bore's wall
     distance = socket.ray.intersects_location(np.array([[middle, 0, 0]]), np.array([[0, 0, -1.0]]))[0]
@@ -182,7 +182,7 @@ def test_the_same_design_gives_byte_identical_files(space, tmp_path, fmt):
     write_parts(design, "design-0001", "daisy", tmp_path / "b", fmt)
     first = digests(tmp_path / "a")
     assert first == digests(tmp_path / "b")
-    assert {"bom.csv", "bom.md", "bom.json", "assembly.glb", f"rear-lower-x2.{fmt}"} <= set(first)
+    assert {"bom.csv", "bom.md", "bom.json", "assembly.glb", f"rear-lower.{fmt}"} <= set(first)
 
 
 def test_the_cli_writes_the_parts_and_a_table_that_is_never_cut_in_a_pipe(project):
@@ -190,7 +190,7 @@ def test_the_cli_writes_the_parts_and_a_table_that_is_never_cut_in_a_pipe(projec
     result = run_cli("export-parts", "-p", str(project.root))
     assert result.returncode == 0, result.stderr
     folder = project.root / "parts" / "design-0001"
-    assert (folder / "front-upper-x2.stl").is_file() and (folder / "assembly.glb").is_file()
+    assert (folder / "front-upper.stl").is_file() and (folder / "assembly.glb").is_file()
     header = next(line for line in result.stdout.splitlines() if "part" in line and "quantity" in line)
     assert "centre-to-centre (mm)" in header and "mass (kg)" in header  # whole, not "centre-to-ce…"
     assert "fasteners: 72 x M3 ISO 4762 socket head 10 mm" in result.stdout

@@ -26,6 +26,7 @@ def bill_of_materials(
             "file": stem,
             "part": p.name,
             "quantity": p.quantity,
+            "legs": [link.partition("/")[0] for link in p.links],  # one print for each
             "material": template.print_material,
             "infill_percent": template.infill,
             "orientation": template.orientation,
@@ -218,7 +219,7 @@ def bom_md(bom: dict[str, Any], label: str, template: SegmentTemplate) -> bytes:
         "",
         f"## Printed parts ({template.print_material})",
         "",
-        *_table(bom["printed"], ["file", "quantity", "infill_percent", "mass_kg", "fits_bed"]),
+        *_table(bom["printed"], ["file", "quantity", "legs", "infill_percent", "mass_kg", "fits_bed"]),
     ]
     lines += ["", f"Orientation: {template.orientation}."]
     reuse = bom.get("reuse")

@@ -81,7 +81,7 @@ def design_parts(design: Design, robot: str, template: SegmentTemplate, mode: st
             fasteners.append(_screws(template.housing))
         if mode == "solid":
             mesh = solid_segment(template, g)
-            meshes = {f"{name}-x{n}": mesh}
+            meshes = {name: mesh}
             mass = mesh.volume * 1e-9 * template.print_density
             cut, span = None, None
         else:
@@ -92,15 +92,16 @@ def design_parts(design: Design, robot: str, template: SegmentTemplate, mode: st
                     f"{name}: a {g.length:.1f} mm segment is too short for tube mode; use --mode solid"
                 )
             proximal, distal = socketed_ends(template, g)
-            meshes = {f"{name}-proximal-x{n}": proximal, f"{name}-{g.ends[1]}-x{n}": distal}
+            meshes = {f"{name}-proximal": proximal, f"{name}-{g.ends[1]}": distal}
             tube_volume = math.pi * (g.tube_outer**2 - g.tube_inner**2) * cut
             mass = (proximal.volume + distal.volume) * 1e-9 * template.print_density
             mass += tube_volume * 1e-9 * template.tube_density
             if template.retention == "set-screw":
                 fasteners.append((template.set_screw, 0.0, 2, template.set_screw_mass))
             elif template.retention == "pin":
+                across = 2 * (g.tube_outer + template.collar_wall)  # mm: through the collar, wall to wall
                 fasteners.append(
-                    (f"{template.pin_diameter:g} mm dowel pin through the tube", 0.0, 2, template.pin_mass)
+                    (f"{template.pin_diameter:g} mm dowel pin through the tube", across, 2, template.pin_mass)
                 )
         mass += sum(count * grams for _, _, count, grams in fasteners) * 1e-3
         far = g.foot_radius or template.housing.plate_diameter / 2
