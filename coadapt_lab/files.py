@@ -63,6 +63,26 @@ def sha256_file(path: Path) -> str:
     return digest.hexdigest()
 
 
+def refuse_overlap(path: Path, owned: dict[str, Path], owner: str, hint: str, option: str = "--out") -> None:
+    """An output path that is, holds or lies inside one of `owned` (name -> path, what the
+    `owner` is made of; `hint` names them for a person) is refused: writing there would replace
+    or mix into its files."""
+    target = path.resolve()
+    for name, own in owned.items():
+        own = own.resolve()
+        if target == own:
+            relation = "is"
+        elif target.is_relative_to(own):
+            relation = "lies inside"
+        elif own.is_relative_to(target):
+            relation = "holds"
+        else:
+            continue
+        raise LabError(
+            f"{option} {path}: {relation} the {owner}'s own {name}; choose a path outside the {owner}'s files ({hint})"
+        )
+
+
 def refuse_replacing(
     path: Path,
     written_by_us: Callable[[Path], bool],

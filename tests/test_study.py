@@ -180,6 +180,9 @@ def test_the_study_report_is_what_its_members_stored(tmp_path):
     for name in ("best_evaluation_per_design.png", "design_selection_cost.png", "designs_chosen.png"):
         assert (study.root / "report" / name).stat().st_size > 10_000  # a drawn figure, not a blank
     assert "| design | q | sim |" in (study.root / "report" / "study.md").read_text()
+    member = study.members[0]
+    into_member = run_cli("study", "report", str(study.root), "--out", str(member.path / "networks"))
+    assert_user_error(into_member, f"lies inside the study's own {member.name}")
     for strategy in ("q", "sim"):  # the numbers, recomputed from the members' stores
         members = [m for m in study.members if m.strategy == strategy]
         for index in range(2):

@@ -8,7 +8,16 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from coadapt_lab.cli.app import AddressOption, JsonOption, err, out, parse_params, print_json, study_app
+from coadapt_lab.cli.app import (
+    AddressOption,
+    ForceOption,
+    JsonOption,
+    err,
+    out,
+    parse_params,
+    print_json,
+    study_app,
+)
 
 # studies -----------------------------------------------------------------------------------
 StudyDir = Annotated[Path, typer.Argument(help="Study folder.")]
@@ -106,15 +115,23 @@ def study_status(directory: StudyDir, as_json: JsonOption = False) -> None:
 def study_report(
     directory: StudyDir,
     out_dir: Annotated[Optional[Path], typer.Option("--out", help="Folder (default: DIR/report).")] = None,
+    force: ForceOption = False,
     as_json: JsonOption = False,
 ) -> None:
     """Write the comparison: best evaluation per design index by strategy (mean and std over
     seeds), the cost of design selection, the designs chosen (PNGs, study.md, study.json)."""
+    from coadapt_lab.files import folder_holding, refuse_overlap, refuse_replacing
     from coadapt_lab.studies.report import write_study_report
-    from coadapt_lab.studies.study import open_study
+    from coadapt_lab.studies.study import STUDY_FILE, open_study
 
     study = open_study(directory)
-    written, summary = write_study_report(study, out_dir or study.root / "report")
+    folder = out_dir or study.root / "report"
+    owned = {STUDY_FILE: study.root / STUDY_FILE, **{m.name: m.path for m in study.members}}
+    refuse_overlap(folder, owned, "study", f"{STUDY_FILE} and the member projects")
+    refuse_replacing(
+        folder, folder_holding("study.md"), force, folder=True
+    )  # it writes its files into the folder
+    written, summary = write_study_report(study, folder)
     if as_json:
         print_json(summary)
     else:

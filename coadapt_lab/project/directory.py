@@ -28,7 +28,7 @@ from coadapt_lab.errors import (
     ProjectReadOnly,
     write_failure,
 )
-from coadapt_lab.files import atomic_write_bytes, staged_directory
+from coadapt_lab.files import atomic_write_bytes, refuse_overlap, staged_directory
 from coadapt_lab.project.config import (
     Config,
     episode_budget,
@@ -137,23 +137,10 @@ class Project:
         refused (a template written over coadapt.db would lose every design and episode);
         `inside` is the command's own folder there (parts/ for export-parts), whose subfolders
         it writes."""
-        target = path.resolve()
-        if inside is not None and target.parent == inside.resolve():
+        if inside is not None and path.resolve().parent == inside.resolve():
             return
-        for name in MANAGED:
-            managed = (self.root / name).resolve()
-            if target == managed:
-                relation = "is"
-            elif target.is_relative_to(managed):
-                relation = "lies inside"
-            elif managed.is_relative_to(target):
-                relation = "holds"
-            else:
-                continue
-            raise LabError(
-                f"{option} {path}: {relation} the project's own {name}; choose a path outside the "
-                f"project's files ({', '.join([*MANAGED[:2], *(f'{d}/' for d in SUBDIRS)])})"
-            )
+        hint = ", ".join([CONFIG_NAME, DB_NAME, *(f"{d}/" for d in SUBDIRS)])
+        refuse_overlap(path, {name: self.root / name for name in MANAGED}, "project", hint, option)
 
     def close(self) -> None:
         self.store.close()
