@@ -164,7 +164,9 @@ def test_the_person_confirms_each_jog_and_a_no_names_the_entry_to_flip(designed)
         assert whole.returncode == 0, whole.stderr
         assert "Did leg2/foot move " in whole.stderr and "mm up" in whole.stderr
         jogs = [json.loads(e["data"]) for e in designed.store.events() if e["command"] == "jog"]
-        assert [[j["joint"] for j in e["jogs"]] for e in jogs] == [["leg2/base", "leg2/shoulder", "leg2/elbow"]]
+        assert [[j["joint"] for j in e["jogs"]] for e in jogs] == [
+            ["leg2/base", "leg2/shoulder", "leg2/elbow"]
+        ]
         assert any("not yet: leg1, leg3, leg4, leg5, leg6" in i for i in checklist(designed, row, robot))
     finally:
         robot.close()

@@ -243,3 +243,29 @@ def test_view_compare_puts_two_designs_best_evaluations_side_by_side(lab):
     second = transforms(data["/world/design-0002/robot/chassis"])
     assert np.allclose(second[:, 1, 3], first[:, 1, 3] - 1.0, atol=1e-5)  # a metre apart, same motion
     assert {"/returns/design-0001", "/returns/design-0002", "/designs"} <= set(data)
+
+
+def test_the_proposals_recording_follows_each_stored_episode_during_a_run(lab):
+    """proposals.rrd is brought up to date as each episode is stored, not after the batch: when
+    the first evaluation is stored, the recording already shows its return."""
+    from coadapt_lab.adapters.pybullet_sim import PyBulletSimAdapter
+    from coadapt_lab.review.recording import episode_recorder
+    from coadapt_lab.trials.ingest import run_trials
+
+    lab = small(lab, schedule__eval_every=1)
+    recorder = episode_recorder(lab, True)
+    seen = []
+
+    def on_stored(episode_id, design_id, episode):
+        recorder(episode_id, design_id, episode)
+        data = read_recording(lab.recordings_dir / "proposals.rrd")
+        batches = data.get("/designs/objective/best_evaluation_return", [])
+        points = sum(b.num_rows for b in batches if "Scalars:scalars" in b.schema.names)
+        seen.append((episode.purpose, points))
+
+    adapter = PyBulletSimAdapter(lab.config.sim)
+    try:
+        run_trials(lab, adapter, "daisy-sim", 2, on_stored=on_stored)
+    finally:
+        adapter.close()
+    assert seen == [("train", 0), ("eval", 1), ("train", 1), ("eval", 1)], seen

@@ -104,12 +104,15 @@ def refresh_proposals(project: Any, requested: bool = True) -> None:
 
 
 def episode_recorder(project: Any, requested: bool) -> Any:
-    """The ingest hook that records each stored episode, or None when recording is off."""
+    """The ingest hook that records each stored episode and brings proposals.rrd up to it (a
+    few tens of ms), or None when recording is off: mid-run the proposals view shows every
+    episode and evaluation stored so far, not those before the design's batch began."""
     if not recording_on(project, requested):
         return None
 
     def record(episode_id: int, design_id: int, episode: Episode) -> None:
         record_episode(project, episode_id, design_id, episode)
+        record_proposals(project)
 
     return record
 
