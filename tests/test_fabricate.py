@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from coadapt_lab.fabrication.assembly import assembly_problems
 from coadapt_lab.fabrication.export import write_parts
 from coadapt_lab.fabrication.parts import design_parts
+from coadapt_lab.fabrication.printing import print_pose
 from coadapt_lab.fabrication.template import SegmentTemplate, bolt_positions
 from coadapt_lab.project.directory import start_design
 from coadapt_lab.resources import data_root
@@ -252,3 +253,24 @@ def test_a_new_designs_bom_reuses_exactly_the_parts_a_built_design_already_has(s
         }
     assert reuse["prints_needed"] == sum(r["quantity"] for r in bom["printed"] if r["file"] not in reused)
     assert "## Already built: the parts of design-0001 to reuse" in (tmp_path / "new" / "bom.md").read_text()
+
+
+@pytest.mark.parametrize("mode", ["solid", "tube"])
+def test_every_exported_file_lies_on_a_flat_face_on_the_bed(space, tmp_path, mode):
+    """Each STL as written rests on z = 0 on a whole flat face of the part (the largest it can
+    rest on), nothing below it: the slicer prints it as it comes. The segment-frame mesh is the
+    same solid, turned and moved."""
+    import trimesh
+
+    parts, bom = write_parts(space.original(), "design-0001", "daisy", tmp_path / mode, mode=mode)
+    meshes = {stem: mesh for part in parts for stem, mesh in part.meshes.items()}
+    for row in bom["printed"]:
+        laid = trimesh.load(tmp_path / mode / f"{row['file']}.stl")
+        assert laid.bounds[0] == pytest.approx([0.0, 0.0, 0.0], abs=1e-6)
+        down = np.abs(laid.triangles[:, :, 2]).max(axis=1) < 1e-5  # faces lying on the bed
+        assert np.allclose(laid.face_normals[down], [0, 0, -1], atol=1e-6)
+        area = float(laid.area_faces[down].sum())
+        _, expected = print_pose(meshes[row["file"]])
+        assert area == pytest.approx(expected, rel=1e-3) and area > 250.0  # a real face, not an edge
+        assert f"({expected:.0f} mm^2)" in row["orientation"]
+        assert laid.volume == pytest.approx(meshes[row["file"]].volume, rel=1e-6)

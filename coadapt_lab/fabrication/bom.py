@@ -12,6 +12,7 @@ import numpy as np
 import trimesh
 
 from coadapt_lab.fabrication.parts import Part
+from coadapt_lab.fabrication.printing import print_pose
 from coadapt_lab.fabrication.template import SegmentTemplate
 from coadapt_lab.robots.model import RobotModel
 
@@ -29,7 +30,7 @@ def bill_of_materials(
             "legs": [link.partition("/")[0] for link in p.links],  # one print for each
             "material": template.print_material,
             "infill_percent": template.infill,
-            "orientation": template.orientation,
+            "orientation": f"on its largest flat face ({print_pose(mesh)[1]:.0f} mm^2), as the file lies",
             "mass_kg": round(mesh.volume * 1e-9 * template.print_density, 4),
             "fits_bed": p.fits_bed(template.bed),
             "shape_sha256": shape_hash(mesh),
@@ -221,7 +222,11 @@ def bom_md(bom: dict[str, Any], label: str, template: SegmentTemplate) -> bytes:
         "",
         *_table(bom["printed"], ["file", "quantity", "legs", "infill_percent", "mass_kg", "fits_bed"]),
     ]
-    lines += ["", f"Orientation: {template.orientation}."]
+    lines += [
+        "",
+        "Orientation: each file lies on its largest flat face on z = 0 (a face the part rests on whole): "
+        "print it as it comes, no rotation in the slicer.",
+    ]
     reuse = bom.get("reuse")
     if reuse:
         lines += [

@@ -22,6 +22,7 @@ from coadapt_lab.errors import LabError
 from coadapt_lab.fabrication.assembly import assembly_problems, assembly_scene
 from coadapt_lab.fabrication.bom import bill_of_materials, bom_csv, bom_md, reuse_from_built
 from coadapt_lab.fabrication.parts import Part, design_parts
+from coadapt_lab.fabrication.printing import laid_on_the_bed
 from coadapt_lab.fabrication.template import FORMATS, SegmentTemplate
 from coadapt_lab.robots.designs import Design
 from coadapt_lab.robots.model import RobotModel
@@ -53,7 +54,9 @@ def write_parts(
     if built is not None:
         bom["reuse"] = reuse_from_built(bom, built[1], built[0])
     files = {
-        f"{stem}.{fmt}": _mesh_bytes(mesh, fmt) for p in parts for stem, mesh in sorted(p.meshes.items())
+        f"{stem}.{fmt}": _mesh_bytes(laid_on_the_bed(mesh), fmt)
+        for p in parts
+        for stem, mesh in sorted(p.meshes.items())
     }
     files["bom.csv"] = bom_csv(bom)
     files["bom.md"] = bom_md(bom, label, template)

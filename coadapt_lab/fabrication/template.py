@@ -107,7 +107,6 @@ class SegmentTemplate:
     print_density: float
     bed: tuple[float, float, float]
     infill: int
-    orientation: str
     tube_material: str
     tube_density: float
     kerf: float
@@ -145,7 +144,6 @@ class SegmentTemplate:
             print_density=printing.number("density"),
             bed=(float(bed[0]), float(bed[1]), float(bed[2])),
             infill=printing.number("infill", integer=True),
-            orientation=printing.text("orientation"),
             tube_material=stock.text("material"),
             tube_density=stock.number("density"),
             kerf=stock.number("kerf"),
