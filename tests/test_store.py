@@ -135,3 +135,34 @@ def test_the_best_evaluation_is_the_best_one_that_did_not_fall(tmp_path):
     fallen_only = store.add_design({"a": 2.0}, "initial")
     store.add_episode(fallen_only, walking_episode("eval", 0.7, 0.05))
     assert store.best_evaluations()[fallen_only].walk.fell
+
+
+def test_a_write_transaction_beside_another_writer_waits_instead_of_failing(project):
+    """The robot loop stores an episode (a read, then writes, in one transaction) while the
+    training worker writes a checkpoint from its own connection. A deferred transaction whose
+    snapshot the other's commit made stale failed at once with "database is locked" (seen in a
+    clean-clone run); begun IMMEDIATE, the other writer waits for it instead."""
+    import threading
+    import time
+
+    other = Store(project.root / "coadapt.db")
+    errors = []
+
+    def write_beside():
+        try:
+            other.log_event("worker", "a checkpoint beside the trial")
+        except Exception as exc:  # the failure this test is about
+            errors.append(exc)
+
+    try:
+        with project.store.atomic():
+            project.store.designs()  # the transaction reads first
+            beside = threading.Thread(target=write_beside)
+            beside.start()
+            time.sleep(0.3)  # the other writer commits now, unless it has to wait for us
+            project.store.log_event("robot", "an episode stored")
+        beside.join(timeout=15)
+    finally:
+        other.close()
+    assert errors == []
+    assert {e["command"] for e in project.store.events()} >= {"robot", "worker"}

@@ -175,7 +175,7 @@ def design_abandon(
 
     with writing(project, wait) as opened:
         status_name = "infeasible" if infeasible else "abandoned"
-        with opened.store.db.atomic():
+        with opened.store.atomic():
             opened.store.set_design_status(design_id, status_name, reason or None)
             opened.store.log_event(
                 "design abandon", f"design-{design_id:04d} {status_name}", {"reason": reason}
@@ -222,7 +222,7 @@ def design_as_built(
             parse_params(mass, "--mass"),
             force,
         )
-        with opened.store.db.atomic():
+        with opened.store.atomic():
             opened.store.set_as_built(design_id, record.params, record.settings)
             opened.store.set_segment_masses(design_id, record.masses)
             opened.store.log_event(

@@ -157,7 +157,7 @@ def record_exported_masses(project: Project, row: DesignRow, masses: dict[str, f
         if record.get(link, {}).get("source") != "weighed":
             record[link] = {"kg": round(kg, 5), "source": f"export-parts, {mode} mode"}
     if record != row.segment_masses:
-        with project.store.db.atomic():
+        with project.store.atomic():
             project.store.set_segment_masses(row.id, record)
             project.store.log_event(
                 "export-parts",

@@ -290,7 +290,7 @@ def start_design(project: Project, params: dict[str, float], origin: str, **fiel
     """Record a new design and make it current; the previous current design is retired
     (or abandoned, if it never got an episode), in one transaction."""
     store = project.store
-    with store.db.atomic():
+    with store.atomic():
         previous = store.current_design()
         design_id = store.add_design(params, origin, **fields)  # type: ignore[arg-type]
         if previous is not None:

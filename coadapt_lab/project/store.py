@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import sqlite3
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -258,6 +259,24 @@ class Store:
     def close(self) -> None:
         self.db.close()
 
+    @contextmanager
+    def atomic(self) -> Iterator[None]:
+        """One write transaction, begun IMMEDIATE: it takes the write lock before its first read,
+        so a writer beside it (the training worker's checkpoints) makes it wait (busy_timeout),
+        never fail: a deferred transaction that read and then wrote after the other's commit got
+        "database is locked" at once. Nested blocks are savepoints (sqlite-utils' atomic)."""
+        if self.db.conn.in_transaction:
+            with self.db.atomic():
+                yield
+            return
+        self.db.conn.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            self.db.conn.rollback()
+            raise
+        self.db.conn.commit()
+
     def schema_version(self) -> int:
         return len(migrations.applied(self.db))
 
@@ -385,7 +404,7 @@ class Store:
         """Move an episode out of the project's data (training, evaluations, reports), whole."""
         self.episode_with_design(episode_id)
         columns = ", ".join(f"[{c.name}]" for c in self.db["episodes"].columns)
-        with self.db.atomic():
+        with self.atomic():
             self.db.execute(
                 f"insert into quarantined_episodes ({columns}, quarantined_at, quarantine_reason) "
                 f"select {columns}, ?, ? from episodes where id = ?",
@@ -397,7 +416,7 @@ class Store:
         """Put a quarantined episode back, with its id."""
         self.quarantined(episode_id)
         columns = ", ".join(f"[{c.name}]" for c in self.db["episodes"].columns)
-        with self.db.atomic():
+        with self.atomic():
             self.db.execute(
                 f"insert into episodes ({columns}) select {columns} from quarantined_episodes where id = ?",
                 [episode_id],
@@ -412,7 +431,7 @@ class Store:
         ).fetchone()
         if row is None:
             raise NotFound(f"{episode_label(episode_id)} does not exist")
-        with self.db.atomic():
+        with self.atomic():
             self.db["removed_episodes"].insert(
                 {
                     "id": episode_id,

@@ -40,7 +40,7 @@ def store_episode(
     if episode.base_poses is not None:  # a chassis that touches the ground is a fall
         model = RobotModel(project.built_design(store.design(design_id)), project.config.project.robot)
         clearance = model.root_clearance(episode.base_poses)
-    with store.db.atomic():
+    with store.atomic():
         episode_id = store.add_episode(design_id, episode, project.config.task, clearance)
         if store.design(design_id).status == "proposed":
             store.set_design_status(design_id, "active")

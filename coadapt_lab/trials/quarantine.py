@@ -58,7 +58,7 @@ def quarantine(project: Project, episode_id: int, reason: str, keep_networks: bo
     store = project.store
     design_id, episode = store.episode_with_design(episode_id)
     change = Change(episode_id, design_id, "quarantined")
-    with store.db.atomic():
+    with store.atomic():
         dropped = _roll_back_networks(project, episode_id, episode.purpose, keep_networks, change)
         store.quarantine_episode(episode_id, reason)
         store.log_event("episode quarantine", change.describe(), {"reason": reason, **change.as_dict()})
@@ -75,7 +75,7 @@ def restore(project: Project, episode_id: int, keep_networks: bool = False) -> C
     store = project.store
     row = store.quarantined(episode_id)[0]
     change = Change(episode_id, row["design_id"], "restored")
-    with store.db.atomic():
+    with store.atomic():
         dropped = _roll_back_networks(project, episode_id, row["purpose"], keep_networks, change)
         store.restore_episode(episode_id)
         store.log_event("episode restore", change.describe(), change.as_dict())
@@ -97,7 +97,7 @@ def remove(project: Project, episode_id: int, reason: str, keep_networks: bool =
         design_id, episode = store.episode_with_design(episode_id)
         purpose, was_quarantined = episode.purpose, False
     change = Change(episode_id, design_id, "removed")
-    with store.db.atomic():
+    with store.atomic():
         # a quarantined episode's networks were handled when it was quarantined
         dropped = (
             []
