@@ -145,24 +145,23 @@ def test_a_write_transaction_beside_another_writer_waits_instead_of_failing(proj
     import threading
     import time
 
-    other = Store(project.root / "coadapt.db")
     errors = []
 
     def write_beside():
+        other = Store(project.root / "coadapt.db")  # its own connection, as the worker has
         try:
             other.log_event("worker", "a checkpoint beside the trial")
         except Exception as exc:  # the failure this test is about
             errors.append(exc)
+        finally:
+            other.close()
 
-    try:
-        with project.store.atomic():
-            project.store.designs()  # the transaction reads first
-            beside = threading.Thread(target=write_beside)
-            beside.start()
-            time.sleep(0.3)  # the other writer commits now, unless it has to wait for us
-            project.store.log_event("robot", "an episode stored")
-        beside.join(timeout=15)
-    finally:
-        other.close()
+    with project.store.atomic():
+        project.store.designs()  # the transaction reads first
+        beside = threading.Thread(target=write_beside)
+        beside.start()
+        time.sleep(0.3)  # the other writer commits now, unless it has to wait for us
+        project.store.log_event("robot", "an episode stored")
+    beside.join(timeout=15)
     assert errors == []
     assert {e["command"] for e in project.store.events()} >= {"robot", "worker"}
