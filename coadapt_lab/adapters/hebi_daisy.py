@@ -349,8 +349,8 @@ class HebiDaisyAdapter:
         return observation, info
 
     def _tilt_stop(self, pose: np.ndarray) -> str | None:
-        """The larger tilt of the pose source's and the base IMUs' (each where it measures one),
-        as a stop reason when it is past the limit."""
+        """A stop reason when the pose source's or the base IMUs' tilt (each where it measures
+        one) is past the limit, naming which."""
         tilts = {}
         if self.pose_source.measures_orientation:
             tilts[f"pose source {self.pose_source.name}"] = pose[3:]

@@ -57,7 +57,7 @@ def jog_command(
             for joint in joints:
                 result = jog(robot, joint, angle)
                 results.append(result)
-                if not as_json or not dry_run:
+                if not (as_json and dry_run):  # a real jog shows it always: the question refers to it
                     err.print(_jog_line(result), markup=False)
                 if not dry_run and not _confirmed(result):
                     raise LabError(flip_advice(robot, joint))

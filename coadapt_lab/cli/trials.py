@@ -126,7 +126,7 @@ def ingest_episodes(
 def _import_files(
     opened: Any, files: list[Path], train: bool, no_record: bool, as_json: bool, rate: str, force: bool
 ) -> None:
-    from coadapt_lab.review.recording import episode_recorder, refresh_proposals
+    from coadapt_lab.review.recording import episode_recorder
     from coadapt_lab.trials.ingest import import_files
 
     with progress_bars(("importing", "training"), as_json) as (update, training):
@@ -134,8 +134,6 @@ def _import_files(
             opened, files, train, on_stored=episode_recorder(opened, not no_record), progress=update,
             rate=rate, force=force, training=training,
         )  # fmt: skip
-    if report.imported:
-        refresh_proposals(opened, not no_record)
     if as_json:
         print_json(report.as_dict())
     else:
@@ -259,7 +257,7 @@ def _run_trials(
     overlap: bool,
 ) -> None:
     from coadapt_lab.adapters.registry import open_adapter
-    from coadapt_lab.review.recording import episode_recorder, refresh_proposals
+    from coadapt_lab.review.recording import episode_recorder
     from coadapt_lab.trials.ingest import run_trials
 
     adapter = open_adapter(adapter_name, opened.config.project.robot, opened.config.sim)
@@ -288,7 +286,6 @@ def _run_trials(
             )
     finally:
         adapter.close()
-    refresh_proposals(opened, not no_record)
     if as_json:
         print_json(
             {

@@ -68,7 +68,7 @@ def serve(root: str, read_fd: int, write_fd: int, parent: int) -> None:
     try:
         with open_project(Path(root)) as project:
             learner = Learner.open(project)
-            connection.send(("ready", None, learner.last_trained_episode))  # before any new trial is stored
+            connection.send(("ready", None, None))  # before any new trial is stored
             while True:
                 try:
                     episode_id = connection.recv()

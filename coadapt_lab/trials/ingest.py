@@ -280,8 +280,8 @@ class _TrialRun:
         for _ in range(n_episodes):
             if not self._wait_for_training(1, "it was more than one episode behind"):
                 return
-            entry, seed = self._training_trial(train)
-            if entry is None:
+            seed = self._training_trial(train)
+            if seed is None:
                 return
             n_trained_here = self.project.store.counts()[self.row.id][0]
             if schedule.eval_every and n_trained_here % schedule.eval_every == 0:
@@ -306,9 +306,9 @@ class _TrialRun:
             self.say(f"the robot waited {waited:.1f} s for training ({why})")
         return True
 
-    def _training_trial(self, train: bool) -> tuple[dict[str, Any] | None, int]:
-        """One exploring trial, stored and trained on (here, or handed to the trainer): its entry
-        (None when the run stops here) and seed."""
+    def _training_trial(self, train: bool) -> int | None:
+        """One exploring trial, stored and trained on (here, or handed to the trainer): its seed,
+        or None when the run stops here."""
         project, learner, row, report = self.project, self.learner, self.row, self.report
         population = learner.acts_with_population(row.id)
         seed = _trial_seed(project, row.id, project.store.next_episode_id())
@@ -337,7 +337,7 @@ class _TrialRun:
                 if entry
                 else "the training episode in flight had taken no step: nothing was stored"
             )
-            return None, seed
+            return None
         if train and entry and self.trainer is not None:
             self.trainer.submit(entry["id"])
         elif train and entry:
@@ -348,8 +348,8 @@ class _TrialRun:
                     f"{episode_label(entry['id'])} is stored; its training round was cut short and is "
                     "redone on the next run"
                 )
-                return None, seed
-        return entry or {}, seed
+                return None
+        return seed
 
     def _evaluation(self, seed: int) -> bool:
         """A deterministic trial of the individual policy, stored; False if it was cut short."""

@@ -139,12 +139,8 @@ def record_jog(project: Project, row: DesignRow, adapter_name: str, results: lis
 
 def jogged_limbs(project: Project, row: DesignRow, model: RobotModel) -> tuple[list[str], list[str]]:
     """(limbs whose every joint was jogged and confirmed on this design, the others)."""
-    confirmed = {
-        jog["joint"]
-        for event in project.store.events()
-        if event["command"] == COMMAND and json.loads(event["data"]).get("design_id") == row.id
-        for jog in json.loads(event["data"])["jogs"]
-    }
+    recorded = [json.loads(event["data"]) for event in project.store.events() if event["command"] == COMMAND]
+    confirmed = {jog["joint"] for data in recorded if data.get("design_id") == row.id for jog in data["jogs"]}
     names = [limb.name for limb in model.limbs]
     done = [
         limb

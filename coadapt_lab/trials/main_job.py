@@ -23,7 +23,7 @@ from coadapt_lab.project.config import episode_budget
 from coadapt_lab.project.directory import Project
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
 from coadapt_lab.propose.schedule import evaluations_owed, finished_designs
-from coadapt_lab.review.recording import episode_recorder, record_proposals, recording_on, refresh_proposals
+from coadapt_lab.review.recording import episode_recorder, record_proposals, recording_on
 from coadapt_lab.trials.ingest import run_trials
 
 Say = Callable[[str], None]
@@ -84,7 +84,6 @@ def run_coadaptation(
                 progress=on_episode,
             )
             report.episodes_run += sum(1 for e in trials.episodes if e["purpose"] == "train")
-            refresh_proposals(project, record)
             if trials.interrupted:
                 report.interrupted = trials.interrupted
                 break
