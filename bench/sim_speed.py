@@ -14,7 +14,11 @@ in none of them. The rounds alternate the three; figures are medians over rounds
 median of each round's ratio).
 
 Targets: Daisy at least 40x real time (800 control steps/s at 20 Hz, issue 3); every adapter at
-least 0.85 of bare PyBullet (issue 14).
+least 0.85 of bare PyBullet (issue 14). The planar robots beside PyBullet's own environment of the
+same task (pybullet_envs, which the paper's code builds on: HalfCheetahBulletEnv, Walker2DBulletEnv,
+HopperBulletEnv) under random actions, resets not timed, in the same rounds; target: ours at least
+as fast (issue 33). pybullet_envs needs gym 0.23 (`pip install -e '.[bench]'`); without it the
+column says "-".
 
 Then the cost of the physics step each design class gets (a design whose light joints need a
 finer step than the configured one gets a divided one, coadapt_lab.robots.actuators.stable_substeps):
@@ -34,6 +38,11 @@ from coadapt_lab.project.config import make_config
 from coadapt_lab.resources import known_robots
 
 Episode = tuple[int, list[list[list[float]]]]  # reset seed; each control step's physics steps' torques
+REFERENCE_ENVS = {
+    "half-cheetah": "HalfCheetahBulletEnv",
+    "walker": "Walker2DBulletEnv",
+    "hopper": "HopperBulletEnv",
+}
 
 
 def adapter_rate(
@@ -96,6 +105,31 @@ def bare_rate(adapter: PyBulletSimAdapter, episodes: list[Episode], read_states:
     return done / elapsed
 
 
+def reference_rate(robot: str, steps: int) -> float | None:
+    """Control steps per second of PyBullet's own environment of this robot's task under random
+    actions (resets not timed); None where there is none or gym is not installed."""
+    try:
+        from pybullet_envs import gym_locomotion_envs
+    except ImportError:
+        return None
+    if robot not in REFERENCE_ENVS:
+        return None
+    env = getattr(gym_locomotion_envs, REFERENCE_ENVS[robot])()
+    rng = np.random.default_rng(0)
+    env.reset()
+    done, elapsed = 0, 0.0
+    while done < steps:
+        action = rng.uniform(-1, 1, env.action_space.shape[0])
+        started = time.perf_counter()
+        _, _, terminated, _ = env.step(action)
+        elapsed += time.perf_counter() - started
+        done += 1
+        if terminated:
+            env.reset()
+    env.close()
+    return done / elapsed
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=2000)
@@ -104,26 +138,35 @@ def main() -> None:
     args = parser.parse_args()
     print(
         f"{'robot':<14} {'rate':>6} {'adapter':>8} {'bare':>7} {'bare+read':>10} {'ratio':>6} "
-        f"{'read ceiling':>13} {'real time':>10}   (control steps/s)"
+        f"{'read ceiling':>13} {'real time':>10} {'pybullet_envs':>14} {'ours/it':>8}   (control steps/s)"
     )
     for robot in args.robots.split(","):
         sim = make_config(robot, 0, "paper").sim
         adapter = PyBulletSimAdapter(sim, robot)
         adapter.mount(adapter.design_space.original())
-        rounds = []
+        rounds, references = [], []
         for _ in range(args.rounds):
             ours, _ = adapter_rate(adapter, args.steps)
             _, episodes = adapter_rate(adapter, args.steps, record=True)  # recording costs time
             rounds.append((ours, bare_rate(adapter, episodes, False), bare_rate(adapter, episodes, True)))
+            references.append(reference_rate(robot, args.steps))
         adapter.close()
         ours, bare, read = (float(np.median(column)) for column in zip(*rounds))
         ratio = float(np.median([a / b for a, b, _ in rounds]))
         ceiling = float(np.median([r / b for _, b, r in rounds]))
+        if None in references:
+            reference = "-".rjust(14) + "-".rjust(9)
+        else:
+            against = float(np.median([a / r for (a, _, _), r in zip(rounds, references)]))
+            reference = f"{float(np.median(references)):>14.0f} {against:>8.2f}"
         print(
             f"{robot:<14} {sim.control_hz:>4.0f}Hz {ours:>8.0f} {bare:>7.0f} {read:>10.0f} {ratio:>6.2f} "
-            f"{ceiling:>13.2f} {ours / sim.control_hz:>9.1f}x"
+            f"{ceiling:>13.2f} {ours / sim.control_hz:>9.1f}x {reference}"
         )
-    print("targets: ratio >= 0.85 for every robot; daisy >= 800 steps/s (40x real time)")
+    print(
+        "targets: ratio >= 0.85 for every robot; daisy >= 800 steps/s (40x real time); "
+        "ours/it >= 1 (the planar robots against pybullet_envs)"
+    )
     print(f"\n{'robot':<14} {'design':<9} {'physics':>8} {'steps/s':>8} {'cost':>6}   (against the original)")
     for robot in args.robots.split(","):
         sim = make_config(robot, 0, "paper").sim
