@@ -53,14 +53,19 @@ def parameters(sac: SAC) -> torch.Tensor:
 N_AGREEMENT_UPDATES = 60  # each from the reference's state: a property of one update, held at 60
 
 
-@pytest.mark.parametrize("precision,tolerance", [("float32", 2e-6), ("bfloat16", 2e-3)])
+@pytest.mark.parametrize(
+    "precision,tolerance,init",
+    [("float32", 2e-6, "pytorch"), ("bfloat16", 2e-3, "pytorch"), ("float32", 2e-6, "rlkit")],
+)
 # fp32: the paths differ only in rounding (measured 5e-7 over 1,000). bf16: Adam turns a rounding
 # difference in a near-zero gradient element into up to a step of lr = 3e-4 (measured 6e-4).
-def test_each_compiled_update_matches_the_autograd_update_from_the_same_state(precision, tolerance):
+# rlkit's networks clamp the log-std where ours squash it: the hand-derived gradient of each.
+def test_each_compiled_update_matches_the_autograd_update_from_the_same_state(precision, tolerance, init):
     replay = filled_replay()
     rng = np.random.default_rng(1)
-    reference = learner(replace(SMALL, matmul_precision=precision))
-    candidate = learner(replace(SMALL, matmul_precision=precision, compile="on"))
+    config = replace(SMALL, matmul_precision=precision, network_init=init)
+    reference = learner(config)
+    candidate = learner(replace(config, compile="on"))
     worst = 0.0
     for step in range(N_AGREEMENT_UPDATES):
         batch = replay.batch(rng.integers(0, replay.n_transitions, SMALL.batch_size))

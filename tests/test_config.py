@@ -82,6 +82,10 @@ def test_every_robots_config_reads_back_identically(robot):
         (("pso_iterations = 250", "pso_iterations = -5"), "pso_iterations = -5"),
         (("seed = 0", "seed = -1"), "project.seed = -1: expected an integer >= 0"),
         (("episodes_per_design = 100", "episodes_per_design = 0"), "episodes_per_design = 0"),
+        (
+            ('network_init = "pytorch"', 'network_init = "xavier"'),
+            "sac.network_init = 'xavier': expected pytorch or rlkit",
+        ),
     ],
 )
 def test_nonsense_in_a_config_is_one_line_naming_the_key(change, needle):

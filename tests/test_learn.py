@@ -1,6 +1,8 @@
 """The learner: the critic tells designs apart, buffers rebuild, resume is exact. (How well SAC
 learns a control task is a benchmark: bench/learn_pendulum.py.)"""
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -9,7 +11,8 @@ from coadapt_lab.episodes.episode import Episode
 from coadapt_lab.learn.agent import CoadaptationAgent
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.learner import Learner
-from coadapt_lab.project.config import SACConfig, ScheduleConfig
+from coadapt_lab.learn.sac import SAC
+from coadapt_lab.project.config import SACConfig, ScheduleConfig, make_config
 from coadapt_lab.project.directory import open_project, start_design
 
 
@@ -191,6 +194,26 @@ def test_actions_are_bounded(deterministic):
     agent = CoadaptationAgent(43, 18, 9, SACConfig(hidden_size=16), ScheduleConfig(), seed=0)
     action = agent.act(np.ones(43, np.float32) * 100, np.zeros(9, np.float32), True, deterministic)
     assert action.shape == (18,) and np.all(np.abs(action) <= 1)
+
+
+@pytest.mark.parametrize(("robot", "spread"), [("daisy", math.exp(-1.5)), ("half-cheetah", 1.0)])
+def test_a_new_policy_explores_around_action_zero_with_its_robot_s_spread(robot, spread):
+    """The paper's torque-driven bodies start as rlkit's networks do (std 1 before the tanh: on
+    the Half-Cheetah this start doubled how far the learner ran, docs/task.md); a new Daisy policy
+    stays near its stand pose."""
+    sac_config = make_config(robot, 0, "paper").sac
+    sac = SAC(20, 6, sac_config, torch.Generator().manual_seed(0))
+    observations = torch.randn(2048, 20)
+    with torch.no_grad():
+        mean, raw_log_std = sac.actor.head(observations)
+        drawn = sac.actor.draw(mean, raw_log_std, torch.randn(mean.shape))
+        q = sac.qf(torch.cat([observations, drawn.action], 1))
+    assert float(mean.abs().max()) < 0.05
+    assert torch.allclose(drawn.std, torch.tensor(spread), rtol=0.02)
+    pre_tanh = torch.atanh(drawn.action.clamp(-0.999999, 0.999999))
+    assert abs(float(pre_tanh.std()) - spread) < 0.05 * spread + 0.01
+    # rlkit's critics start with outputs within +-3e-3 of 0 (ours: nn.Linear's, ~0.1)
+    assert (float(q.abs().max()) < 0.01) == (sac_config.network_init == "rlkit")
 
 
 def test_the_first_episodes_of_a_design_act_with_the_population_policy(project, space):

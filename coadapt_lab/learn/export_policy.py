@@ -22,7 +22,7 @@ from torch import nn
 from coadapt_lab.errors import LabError
 from coadapt_lab.files import atomic_write_bytes
 from coadapt_lab.learn.input_scaling import InputScaling, input_scaling
-from coadapt_lab.learn.networks import Actor, SquashedGaussian
+from coadapt_lab.learn.networks import Actor
 from coadapt_lab.robots.description import BASE_OBSERVABLES
 from coadapt_lab.robots.model import RobotModel
 
@@ -80,7 +80,7 @@ class StochasticDeployedPolicy(DeployedPolicy):
         self, observation: torch.Tensor, previous_targets: torch.Tensor, noise: torch.Tensor
     ) -> torch.Tensor:
         mean, raw_log_std = self.actor.head(self._network_input(observation))
-        return self._targets(SquashedGaussian(mean, raw_log_std, noise).action, previous_targets)
+        return self._targets(self.actor.draw(mean, raw_log_std, noise).action, previous_targets)
 
 
 def max_steps(model: RobotModel, control_hz: float) -> np.ndarray:

@@ -161,6 +161,7 @@ class UpdateConstants:
     target_entropy: float
     auto_alpha: bool
     dtype: torch.dtype
+    clamped_log_std: bool  # the actor's log-std parametrisation (networks.SquashedGaussian)
 
 
 def sac_update(
@@ -181,8 +182,8 @@ def sac_update(
     # the actor does not change between its two uses, so it runs once on next_obs and obs
     actor_pass = _Pass(t.actor, torch.cat([next_obs, obs]), 1, c.dtype)
     mean, raw_log_std = actor_pass.output[0].split(n_act, dim=-1)
-    drawn_next = SquashedGaussian(mean[:n_batch], raw_log_std[:n_batch], noise_next)
-    drawn = SquashedGaussian(mean[n_batch:], raw_log_std[n_batch:], noise)
+    drawn_next = SquashedGaussian(mean[:n_batch], raw_log_std[:n_batch], noise_next, c.clamped_log_std)
+    drawn = SquashedGaussian(mean[n_batch:], raw_log_std[n_batch:], noise, c.clamped_log_std)
 
     # 1. target: r + gamma * (1 - done) * (min_i Q_target_i(s', a') - alpha * log pi(a'|s'))
     target_pass = _Pass(t.qf_target, torch.cat([next_obs, drawn_next.action], -1), 2, c.dtype)

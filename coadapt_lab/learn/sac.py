@@ -76,8 +76,9 @@ class SAC:
         self.config = config
         self.n_in, self.n_act = n_in, n_act
         self.generator = generator
-        self.actor = Actor(n_in, n_act, config.n_hidden_layers, config.hidden_size)
-        self.qf = twin_critic(n_in + n_act, config.n_hidden_layers, config.hidden_size)
+        layers = (config.n_hidden_layers, config.hidden_size)
+        self.actor = Actor(n_in, n_act, *layers, init=config.network_init)
+        self.qf = twin_critic(n_in + n_act, *layers, init=config.network_init)
         self.qf_target = copy.deepcopy(self.qf).requires_grad_(False)
         self.target_entropy = -float(n_act)
         self.log_alpha = torch.tensor([float(torch.tensor(config.alpha).log())], requires_grad=True)
@@ -137,7 +138,13 @@ class SAC:
             )
         cfg = self.config
         constants = UpdateConstants(
-            cfg.gamma, cfg.tau, cfg.grad_clip, self.target_entropy, cfg.auto_alpha, self.dtype
+            cfg.gamma,
+            cfg.tau,
+            cfg.grad_clip,
+            self.target_entropy,
+            cfg.auto_alpha,
+            self.dtype,
+            self.actor.clamped_log_std,
         )
         for adam in (self._tensors.qf_adam, self._tensors.actor_adam):
             adam.advance()

@@ -50,9 +50,16 @@ class SACConfig:
     # joint's position over its range to [-1, 1], its speed x 0.1: the paper's code). Stored
     # episodes keep rad and rad/s either way
     observation_scaling: str = "none"
+    # the networks' start and the actor's log-std (learn/networks.py): pytorch (nn.Linear's
+    # initialisation, the log-std squashed into [-5, 2] by tanh, a new policy's spread 0.22 before
+    # the tanh: a new Daisy policy stays near its stand pose) | rlkit (the paper's code's networks:
+    # rlkit's initialisation, the log-std clamped to [-20, 2], spread 1). A project keeps it: its
+    # checkpoints' log-std is read this way
+    network_init: str = "pytorch"
 
 
 OBSERVATION_SCALINGS = ("none", "joint-ranges")  # sac.observation_scaling's choices
+NETWORK_INITS = ("pytorch", "rlkit")  # sac.network_init's choices
 
 
 @dataclass(frozen=True)
@@ -417,6 +424,8 @@ def _check_values(config: Config, path: Path, text: str) -> None:
         fail("sac", "compile", "auto, on or off")
     if config.sac.observation_scaling not in OBSERVATION_SCALINGS:
         fail("sac", "observation_scaling", " or ".join(OBSERVATION_SCALINGS))
+    if config.sac.network_init not in NETWORK_INITS:
+        fail("sac", "network_init", " or ".join(NETWORK_INITS))
     for f in fields(SACConfig):
         if f.type in ("int", "float") and getattr(config.sac, f.name) <= 0:
             fail("sac", f.name, "a positive number")
