@@ -63,7 +63,8 @@ N_AGREEMENT_UPDATES = 60  # each from the reference's state: a property of one u
 def test_each_compiled_update_matches_the_autograd_update_from_the_same_state(precision, tolerance, init):
     replay = filled_replay()
     rng = np.random.default_rng(1)
-    config = replace(SMALL, matmul_precision=precision, network_init=init)
+    # rlkit's networks come with its trainer's target (no entropy term), as the planar robots run them
+    config = replace(SMALL, matmul_precision=precision, network_init=init, entropy_in_target=init != "rlkit")
     reference = learner(config)
     candidate = learner(replace(config, compile="on"))
     worst = 0.0

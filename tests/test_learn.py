@@ -11,7 +11,7 @@ from coadapt_lab.episodes.episode import Episode
 from coadapt_lab.learn.agent import CoadaptationAgent
 from coadapt_lab.learn.buffers import EpisodeArrays, ReplayData
 from coadapt_lab.learn.learner import Learner
-from coadapt_lab.learn.sac import SAC
+from coadapt_lab.learn.sac import SAC, Batch
 from coadapt_lab.project.config import SACConfig, ScheduleConfig, make_config
 from coadapt_lab.project.directory import open_project, start_design
 
@@ -214,6 +214,35 @@ def test_a_new_policy_explores_around_action_zero_with_its_robot_s_spread(robot,
     assert abs(float(pre_tanh.std()) - spread) < 0.05 * spread + 0.01
     # rlkit's critics start with outputs within +-3e-3 of 0 (ours: nn.Linear's, ~0.1)
     assert (float(q.abs().max()) < 0.01) == (sac_config.network_init == "rlkit")
+
+
+@pytest.mark.parametrize("entropy_in_target", [True, False])
+def test_the_critic_s_target_counts_the_next_action_s_entropy_only_where_configured(entropy_in_target):
+    """r + gamma min Q'(s', a') - alpha log pi(a'|s') (the SAC paper), or without the entropy
+    term as rlkit's 2019 trainer, which the paper's code runs."""
+    config = SACConfig(
+        n_hidden_layers=1, hidden_size=16, batch_size=8, compile="off", auto_alpha=False, alpha=0.5,
+        entropy_in_target=entropy_in_target,
+    )  # fmt: skip
+    sac = SAC(5, 2, config, torch.Generator().manual_seed(0))
+    rng = torch.Generator().manual_seed(1)
+    batch = Batch(
+        obs=torch.randn(8, 5, generator=rng), actions=torch.rand(8, 2, generator=rng) * 2 - 1,
+        rewards=torch.randn(8, 1, generator=rng), next_obs=torch.randn(8, 5, generator=rng),
+        dones=torch.zeros(8, 1),
+    )  # fmt: skip
+    with torch.no_grad():  # the update's first draw is the next action
+        next_actions, next_log_pi = sac.actor.sample(
+            batch.next_obs, torch.Generator().set_state(sac.generator.get_state())
+        )
+        next_q = sac.qf_target(torch.cat([batch.next_obs, next_actions], -1)).min(0).values
+        if entropy_in_target:
+            next_q = next_q - 0.5 * next_log_pi
+        target = batch.rewards + config.gamma * next_q
+        q = sac.qf(torch.cat([batch.obs, batch.actions], -1))
+        expected = float((q - target).pow(2).mean(dim=(1, 2)).sum())
+    assert float(next_log_pi.abs().mean()) > 0.1  # the two targets differ
+    assert sac.update(batch)["qf_loss"] == pytest.approx(expected, rel=1e-5)
 
 
 def test_the_first_episodes_of_a_design_act_with_the_population_policy(project, space):

@@ -162,6 +162,7 @@ class UpdateConstants:
     auto_alpha: bool
     dtype: torch.dtype
     clamped_log_std: bool  # the actor's log-std parametrisation (networks.SquashedGaussian)
+    entropy_in_target: bool  # sac.entropy_in_target
 
 
 def sac_update(
@@ -185,9 +186,11 @@ def sac_update(
     drawn_next = SquashedGaussian(mean[:n_batch], raw_log_std[:n_batch], noise_next, c.clamped_log_std)
     drawn = SquashedGaussian(mean[n_batch:], raw_log_std[n_batch:], noise, c.clamped_log_std)
 
-    # 1. target: r + gamma * (1 - done) * (min_i Q_target_i(s', a') - alpha * log pi(a'|s'))
+    # 1. target: r + gamma * (1 - done) * (min_i Q_target_i(s', a') [- alpha * log pi(a'|s')])
     target_pass = _Pass(t.qf_target, torch.cat([next_obs, drawn_next.action], -1), 2, c.dtype)
-    min_qf_next = target_pass.output.min(0).values - alpha * drawn_next.log_prob
+    min_qf_next = target_pass.output.min(0).values
+    if c.entropy_in_target:
+        min_qf_next = min_qf_next - alpha * drawn_next.log_prob
     next_q_value = rewards + c.gamma * (1.0 - dones) * min_qf_next
 
     # 2. critic loss sum_i mean (Q_i - y)^2; its gradient is 2 (Q_i - y) / B

@@ -145,6 +145,7 @@ class SAC:
             cfg.auto_alpha,
             self.dtype,
             self.actor.clamped_log_std,
+            cfg.entropy_in_target,
         )
         for adam in (self._tensors.qf_adam, self._tensors.actor_adam):
             adam.advance()
@@ -164,11 +165,13 @@ class SAC:
         cfg = self.config
         actor_adam, q_adam, alpha_adam = self._optimizers()
         alpha = self.alpha
-        # 1. target: r + gamma * (1 - done) * (min_i Q_target_i(s', a') - alpha * log pi(a'|s'))
+        # 1. target: r + gamma * (1 - done) * (min_i Q_target_i(s', a') [- alpha * log pi(a'|s')])
         with torch.no_grad():
             next_actions, next_log_pi = self.actor.sample(batch.next_obs, self.generator)
             qf_next_target = self.qf_target(torch.cat([batch.next_obs, next_actions], -1)).float()
-            min_qf_next = qf_next_target.min(0).values - alpha * next_log_pi
+            min_qf_next = qf_next_target.min(0).values
+            if cfg.entropy_in_target:
+                min_qf_next = min_qf_next - alpha * next_log_pi
             next_q_value = batch.rewards + cfg.gamma * (1.0 - batch.dones) * min_qf_next
 
         # 2. critic loss: both critics regress on the same target, in one batched pass

@@ -56,6 +56,10 @@ class SACConfig:
     # rlkit's initialisation, the log-std clamped to [-20, 2], spread 1). A project keeps it: its
     # checkpoints' log-std is read this way
     network_init: str = "pytorch"
+    # the critic's target counts the next action's entropy (- alpha log pi(a'|s')), as the SAC
+    # paper; rlkit's 2019 SACTrainer, which the paper's code runs (its policies' get_action takes
+    # `deterministic`, as only that revision's do), leaves it out
+    entropy_in_target: bool = True
 
 
 OBSERVATION_SCALINGS = ("none", "joint-ranges")  # sac.observation_scaling's choices
