@@ -15,6 +15,7 @@ from coadapt_lab.project.directory import episode_path, start_design
 from coadapt_lab.propose.proposer import ProposalOptions, propose_next
 from coadapt_lab.review.layout import RobotNames
 from coadapt_lab.review.recording import read_recording, record_episode, record_proposals
+from coadapt_lab.robots.designs import DesignSpace
 from coadapt_lab.robots.model import RobotModel
 from coadapt_lab.robots.rotations import quat_to_matrix
 from coadapt_lab.robots.tasks import WalkForward
@@ -168,7 +169,7 @@ def test_an_episode_recording_carries_its_layout_and_says_what_it_is(lab):
     label = f"design-0001/{path.stem}"
     assert kinds[("3D", f"robot — {label}")] == "/world"  # the view names what it shows
     assert kinds[("TimeSeries", "reward and return")] == "/rewards"
-    assert kinds[("TimeSeries", "shoulder (moves upper)")].startswith("/joints/")
+    assert kinds[("TimeSeries", "shoulder (moves upper), rad")].startswith("/joints/")
     joint_views = [origin for kind, _, origin in views if origin.startswith("/joints/")]
     assert len(joint_views) == 18 and "/joints/rear-right/elbow" in joint_views
     assert {"front-left", "middle-right", "rear-right"} <= set(containers)
@@ -323,3 +324,14 @@ def test_the_proposals_recording_follows_each_stored_episode_during_a_run(lab):
     finally:
         adapter.close()
     assert seen == [("train", 0), ("eval", 1), ("train", 1), ("eval", 1)], seen
+
+
+@pytest.mark.parametrize(("robot", "joint", "title"), [
+    ("daisy", "leg1/shoulder", "shoulder (moves upper), rad"),
+    ("half-cheetah", "bthigh", "bthigh (moves bthigh), torque N·m, angle rad"),
+])  # fmt: skip
+def test_a_joint_s_plot_names_its_units_in_its_title(robot, joint, title):
+    """rerun 0.41 draws no axis titles: a position joint's plot holds angles, a torque joint's
+    its commanded torque beside its measured angle."""
+    space = DesignSpace.for_robot(robot)
+    assert RobotNames(RobotModel(space.original(), robot)).joint_title(joint) == title

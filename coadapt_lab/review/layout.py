@@ -69,11 +69,13 @@ class RobotNames:
         return tabs
 
     def joint_title(self, joint: str) -> str:
-        """A joint as the viewer titles it, with the link it moves: `shoulder (moves upper)`."""
+        """A joint as the viewer titles it, with the link it moves and the plot's units (rerun
+        draws no axis titles): `shoulder (moves upper), rad`."""
         spec = next(j for j in self.model.description.joints if j.name == joint)
         _, short = self._split(joint)
         _, child = self._split(spec.child)
-        return f"{short} (moves {child})"
+        units = "torque N·m, angle rad" if self.model.command_unit == "N*m" else "rad"
+        return f"{short} (moves {child}), {units}"
 
     def colour(self, link: str) -> tuple[int, int, int]:
         spec = self.model.description.link(link)
