@@ -108,11 +108,11 @@ def bare_rate(adapter: PyBulletSimAdapter, episodes: list[Episode], read_states:
 def reference_rate(robot: str, steps: int) -> float | None:
     """Control steps per second of PyBullet's own environment of this robot's task under random
     actions (resets not timed); None where there is none or gym is not installed."""
+    if robot not in REFERENCE_ENVS:
+        return None
     try:
         from pybullet_envs import gym_locomotion_envs
     except ImportError:
-        return None
-    if robot not in REFERENCE_ENVS:
         return None
     env = getattr(gym_locomotion_envs, REFERENCE_ENVS[robot])()
     rng = np.random.default_rng(0)

@@ -328,7 +328,7 @@ def test_the_proposals_recording_follows_each_stored_episode_during_a_run(lab):
 
 @pytest.mark.parametrize(("robot", "joint", "title"), [
     ("daisy", "leg1/shoulder", "shoulder (moves upper), rad"),
-    ("half-cheetah", "bthigh", "bthigh (moves bthigh), torque N·m, angle rad"),
+    ("half-cheetah", "bthigh", "bthigh (moves bthigh), torque N*m, angle rad"),
 ])  # fmt: skip
 def test_a_joint_s_plot_names_its_units_in_its_title(robot, joint, title):
     """rerun 0.41 draws no axis titles: a position joint's plot holds angles, a torque joint's

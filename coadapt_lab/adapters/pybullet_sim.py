@@ -73,10 +73,7 @@ class PyBulletSimAdapter:
         self.spec = AdapterSpec(
             observation_names=original.observation_names,
             # what an action commands: a joint target, or a joint torque
-            action_names=tuple(
-                f"{j}/{'torque' if original.command_unit == 'N*m' else 'target'}"
-                for j in original.joint_names
-            ),
+            action_names=tuple(f"{j}/{original.command_name}" for j in original.joint_names),
             control_hz=self.config.control_hz,
             episode_steps=self.config.episode_steps,
             can_mount=True,

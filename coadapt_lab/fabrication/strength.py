@@ -117,13 +117,10 @@ def check_part(part: Part, template: SegmentTemplate, mode: str, robot_weight: f
     if mode == "tube":
         depth, diameter = template.socket_depth, 2 * g.tube_outer
         sockets = [
-            ("proximal", proximal_file, g.proximal_torque * 1000.0, "the proximal actuator's torque limit")
+            (end, file, torque_nm * 1000.0, f"the {end} actuator's torque limit")
+            for end, file, _, torque_nm in ends
         ]
-        if g.distal_torque is not None:
-            sockets.append(
-                ("distal", distal_file, g.distal_torque * 1000.0, "the distal actuator's torque limit")
-            )
-        else:  # the robot's weight on this foot, at its lever to the socket's mouth
+        if g.distal_torque is None:  # the robot's weight on this foot, at its lever to the socket's mouth
             lever = g.length - (socket_bottoms(template, g)[1] - depth)
             sockets.append(("foot", distal_file, robot_weight * lever, "the robot's weight on this foot"))
         for end, file, moment, why in sockets:

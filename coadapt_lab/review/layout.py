@@ -74,7 +74,11 @@ class RobotNames:
         spec = next(j for j in self.model.description.joints if j.name == joint)
         _, short = self._split(joint)
         _, child = self._split(spec.child)
-        units = "torque N·m, angle rad" if self.model.command_unit == "N*m" else "rad"
+        # a torque joint's plot holds its commanded torque beside its measured angle
+        model = self.model
+        units = (
+            "rad" if model.command_unit == "rad" else f"{model.command_name} {model.command_unit}, angle rad"
+        )
         return f"{short} (moves {child}), {units}"
 
     def colour(self, link: str) -> tuple[int, int, int]:

@@ -171,7 +171,7 @@ def _log_episode(
     commands = model.action_to_commands(episode.actions.astype(np.float64))
     # a position-controlled joint's target beside its measured position; a torque-controlled
     # one's commanded torque
-    command, unit = ("torque", "N*m") if model.command_unit == "N*m" else ("target", "rad")
+    command, unit = model.command_name, model.command_unit
     for j, name in enumerate(model.joint_names):
         path, colour = names.joint_entity(name), names.colour(model.joints[j].child)
         rec.log(

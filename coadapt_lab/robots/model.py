@@ -377,6 +377,11 @@ class RobotModel:
         """What an action commands on this robot, as the name of its unit: rad (targets) or N*m."""
         return "N*m" if self.description.control == "torque" else "rad"
 
+    @property
+    def command_name(self) -> str:
+        """What an action commands on this robot: a joint's target, or its torque."""
+        return "torque" if self.description.control == "torque" else "target"
+
     def action_to_commands(self, actions: np.ndarray) -> np.ndarray:
         """What one action (n,) or each row of a (T, n) array commands: joint targets (rad) on a
         position-controlled robot, joint torques (N*m) on a torque-controlled one."""
