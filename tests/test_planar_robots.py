@@ -285,6 +285,75 @@ def test_actions_are_torques_as_the_papers_code_applies_them(robot):
         assert adapter.model.effort_limits.tolist() == [108.0, 81.0, 54.0, 81.0, 54.0, 27.0]
 
 
+def _mjcf_joint_damping(robot: str, joint: str) -> float:
+    """A joint's damping as the MJCF states it: its own, else the file's default (the Hopper's
+    pelvis joint, the paper's addition, is not in hopper.xml)."""
+    root = ElementTree.parse(f"{pybullet_data.getDataPath()}/mjcf/{MJCF[robot]}").getroot()
+    default = root.find("default/joint").get("damping", 0.0)
+    stated = root.find(f".//joint[@name='{joint}']")
+    return float(default if stated is None else stated.get("damping", default))
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_each_joint_keeps_the_damping_its_mjcf_states(robot):
+    """PyBullet's MJCF loader drops joint damping; without it a light link in flight spun past its
+    limit and the limit's correction added energy (the Hopper gained 162 J in one control step)."""
+    model = RobotModel(DesignSpace.for_robot(robot).original(), robot)
+    for name, joint in zip(model.joint_names, model.joints):
+        assert joint.actuator.damping == _mjcf_joint_damping(robot, name), name
+
+
+@pytest.mark.parametrize("robot", ["half-cheetah", "hopper"])  # the Walker's 0.1 hardly shows in 20 ms
+def test_the_simulation_applies_each_joints_damping(robot):
+    """In zero gravity, a joint spun alone at 1 rad/s (away from its nearer limit) loses speed over
+    20 ms as its damping c predicts, (1 - c h / I) per physics step of h seconds, I its effective
+    inertia with the rest of the body free; without damping it would keep nearly all of it."""
+    adapter = _adapter(robot)
+    p, body = adapter._client, adapter._body
+    p.setGravity(0, 0, 0)
+    inertias = adapter._effective_inertias()  # at the stand pose
+    h = 1.0 / adapter.physics_hz
+    steps = round(0.02 / h)
+    x, z, pitch = adapter._planar_ids
+    checked = []
+    for i, (j, joint) in enumerate(zip(adapter._joint_ids, adapter.model.joints)):
+        for other, position in zip(adapter._joint_ids, adapter.model.stand_pose):
+            p.resetJointState(body, other, position, 0.0)
+        for planar, position in ((x, 0.0), (z, 3.0), (pitch, 0.0)):  # in the air, at rest
+            p.resetJointState(body, planar, position, 0.0)
+        stand = adapter.model.stand_pose[i]
+        direction = 1.0 if stand < (joint.lower + joint.upper) / 2 else -1.0
+        p.resetJointState(body, j, stand, direction)
+        for _ in range(steps):
+            p.stepSimulation()
+        predicted_loss = 1.0 - (1.0 - adapter.actuators.damping[i] * h / inertias[i]) ** steps
+        if predicted_loss > 0.2:
+            loss = 1.0 - direction * p.getJointState(body, j)[1]
+            assert loss == pytest.approx(predicted_loss, rel=0.3), adapter.model.joint_names[i]
+            checked.append(joint.name)
+    adapter.close()
+    assert len(checked) >= 3
+
+
+@pytest.mark.parametrize("robot", ["walker", "hopper"])
+def test_no_start_state_puts_the_body_into_the_ground(robot):
+    """The start's joint noise can lower a foot below the stand pose's: the body then starts
+    higher, not in the ground, whose contact threw it out (the Hopper's first physics step gained
+    up to 290 J so). Five drawn designs, four start states each: nothing deeper than 0.1 mm."""
+    adapter = PyBulletSimAdapter(make_config(robot, 0, "paper").sim, robot)
+    space = adapter.design_space
+    deepest = 0.0
+    for values in space.sample(np.random.default_rng(0), 5):
+        adapter.mount(space.validate(values))
+        for seed in range(4):
+            adapter.reset(seed)
+            adapter._client.performCollisionDetection()  # contacts as the start pose has them
+            contacts = adapter._client.getContactPoints(adapter._body)
+            deepest = min([deepest, *(c[8] for c in contacts)])  # contactDistance: < 0 overlaps
+    adapter.close()
+    assert deepest > -1e-4
+
+
 @pytest.mark.parametrize("corner", ["original", "low"])
 def test_the_hopper_stays_on_the_ground_under_random_actions(corner):
     """It stands at 1.13 m; PyBullet's velocity cap once launched it to 3-14 m, and on short

@@ -55,6 +55,7 @@ with silenced(1), silenced(2):  # the import prints a build-time banner
     from pybullet_utils import bullet_client
 
 GRAVITY = 9.81  # m/s^2
+START_CLEARANCE = 0.001  # m: the start pose's lowest point at least this far above the ground
 VELOCITY_CAP = 1000.0  # rad/s (m/s on a planar root's sliders): numerical overflow only
 
 
@@ -130,6 +131,12 @@ class PyBulletSimAdapter:
                 jointLowerLimit=joint.lower,
                 jointUpperLimit=joint.upper,
             )
+        if self._torque_control:
+            # a torque motor's joint keeps its MJCF's passive damping (PyBullet's loader drops it):
+            # without it a light link in flight spins past its limit and the limit's correction
+            # adds energy (the Hopper gained 162 J in a control step); a call of its own, as above
+            for j, joint in zip(self._joint_ids, self.model.joints):
+                p.changeDynamics(self._body, j, jointDamping=joint.actuator.damping)
         # PyBullet's own joint motors off (the planar root's too): the actuator model applies
         # every torque itself
         free = self._joint_ids + self._planar_ids
@@ -180,7 +187,11 @@ class PyBulletSimAdapter:
         p, model, cfg = self._client, self.model, self.config
         noise = rng.uniform(-cfg.start_joint_noise, cfg.start_joint_noise, model.n_joints)
         start = np.clip(model.stand_pose + noise, model.lower_limits, model.upper_limits)
-        height = model.standing_height() + cfg.start_drop_height
+        # and clear of the ground in the start pose itself: a foot the noise puts into the ground
+        # is thrown out by the contact (the Hopper's first physics step gained up to 290 J so)
+        height = max(
+            model.standing_height() + cfg.start_drop_height, model.standing_height(start) + START_CLEARANCE
+        )
         if model.planar:  # x, z and pitch: it cannot turn
             for j, q in zip(self._planar_ids, (0.0, height, 0.0)):
                 p.resetJointState(self._body, j, q, 0.0)

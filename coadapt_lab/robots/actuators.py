@@ -29,6 +29,9 @@ from coadapt_lab.robots.model import RobotModel
 
 LINE_STEP_LIMIT = 1.9  # (peak / top speed) * h / I: below the explicit damping's limit of 2
 CONTROLLER_STEP_LIMIT = 0.5  # (kp * h^2 + damping * h) / I
+# damping * h / I of a torque motor's joint (its passive damping, an explicit torque in PyBullet):
+# below 1 a joint's speed decays without flipping sign. The paper's Half-Cheetah at its own step: 0.86
+PASSIVE_DAMPING_STEP_LIMIT = 1.0
 # rad/s: the most a joint's full torque may change its free speed in one physics step. The paper's
 # own Half-Cheetah under its torque control reaches 27 (the front foot, 0.0165 / 4 s steps): no
 # design is stepped more coarsely than that
@@ -41,10 +44,11 @@ class Actuators:
     """Per-joint gains and limits, arrays of shape (n_joints,)."""
 
     kp: np.ndarray  # N*m/rad
-    damping: np.ndarray  # N*m*s/rad
+    damping: np.ndarray  # N*m*s/rad: the position controller's, or a torque motor's joint's passive damping
     effort_limit: np.ndarray  # N*m
     peak_torque: np.ndarray  # N*m
     max_speed: np.ndarray  # rad/s
+    torque_control: np.ndarray  # bool: the action is the torque (no position controller)
 
     @classmethod
     def of(cls, model: RobotModel) -> Actuators:
@@ -55,6 +59,7 @@ class Actuators:
             effort_limit=np.array([a.effort_limit for a in actuators]),
             peak_torque=np.array([a.peak_torque for a in actuators]),
             max_speed=np.array([a.max_speed for a in actuators]),
+            torque_control=np.array([a.control == "torque" for a in actuators]),
         )
 
     def stable_substeps(self, inertias: np.ndarray, control_hz: float, at_least: int) -> int:
@@ -65,7 +70,9 @@ class Actuators:
         is below 2; the torque-speed line is a damping of peak/top, allowed up to
         LINE_STEP_LIMIT. The controller's spring and damping together, (kp*h^2 + damping*h)/I, are
         held to CONTROLLER_STEP_LIMIT, which keeps their response well below the step's rate (the
-        limits are measured by bench/physics_audit.py: chatter below 2 % on every design).
+        limits are measured by bench/physics_audit.py: chatter below 2 % on every design). A torque
+        motor's joint has no controller, only its passive damping, held to
+        PASSIVE_DAMPING_STEP_LIMIT (no sign flip), so the paper's planar bodies keep its step.
         Whatever the control, a joint's full torque may change its speed by at most
         TORQUE_STEP_LIMIT in one step (a light segment under a torque motor: the Hopper with short
         segments gained 880 kJ in one control step at 242 Hz)."""
@@ -74,7 +81,13 @@ class Actuators:
         while True:
             h = 1.0 / (control_hz * n)
             line_ok = np.all(line * h / inertias <= LINE_STEP_LIMIT)
-            controller_ok = np.all((self.kp * h * h + self.damping * h) / inertias <= CONTROLLER_STEP_LIMIT)
+            controller_ok = np.all(
+                np.where(
+                    self.torque_control,
+                    self.damping * h / inertias <= PASSIVE_DAMPING_STEP_LIMIT,
+                    (self.kp * h * h + self.damping * h) / inertias <= CONTROLLER_STEP_LIMIT,
+                )
+            )
             torque_ok = np.all(self.effort_limit * h / inertias <= TORQUE_STEP_LIMIT)
             if (line_ok and controller_ok and torque_ok) or n >= MAX_SUBSTEPS:
                 return n

@@ -518,10 +518,10 @@ class RobotModel:
         """The root moves in the x-z plane only (x, z and pitch)."""
         return self.description.base == "planar"
 
-    def standing_height(self) -> float:
-        """Height of the root's origin when the body rests on flat ground in the stand pose: on
-        its feet where it has any, else on its lowest colliding shape."""
-        frames = self.forward_kinematics(self.stand_pose)
+    def standing_height(self, pose: np.ndarray | None = None) -> float:
+        """Height of the root's origin when the body rests on flat ground in `pose` (the stand
+        pose if None): on its feet where it has any, else on its lowest colliding shape."""
+        frames = self.forward_kinematics(self.stand_pose if pose is None else pose)
         if self.contact_points:
             lowest = min(frames[name][2, 3] - radius for name, (_, _, radius) in self.contact_points.items())
             return max(-lowest, 0.5 * self.chassis_size[2])
