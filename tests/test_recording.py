@@ -151,29 +151,34 @@ def _blueprint_views(path):
     return views, containers, reader.recordings()[0].application_id, blueprint.application_id
 
 
-def _time_axes(path):
-    """(start, end) in ns of every plot's time axis in the file's blueprint."""
+def _blueprint_values(path, component):
+    """Every value of one component (e.g. "TimeAxis:view_range") in the file's blueprint."""
     from rerun.chunk import RrdReader
 
     reader = RrdReader(str(path))
     (blueprint,) = reader.blueprints()
-    ranges = []
+    values = []
     for chunk in reader.stream(store=blueprint).collect().stream():
         batch = chunk.to_record_batch()
-        if "TimeAxis:view_range" in batch.schema.names:
-            (value,) = batch.column("TimeAxis:view_range").to_pylist()[0]
-            ranges.append((value["start"], value["end"]))
-    return ranges
+        if component in batch.schema.names:
+            (value,) = batch.column(component).to_pylist()[0]
+            values.append(value)
+    return values
 
 
-def test_every_plot_of_an_episode_runs_past_its_end_so_the_last_tick_shows_whole(lab):
-    """At the very end of the axis rerun halves the last tick's label (issue 38)."""
+def test_every_plot_of_an_episode_runs_past_its_end_where_its_legend_sits(lab):
+    """The legends in the top right corner, over the room past the episode's end: at the left
+    they hid the first second of every plot; at the very end of the axis rerun halves the last
+    tick's label (issue 38)."""
     episode, _ = simulated_episode(lab)
     path = record_episode(lab, store_episode(lab, 1, episode), 1, episode)
     seconds = episode.n_steps / episode.metadata["control_hz"]
-    axes = _time_axes(path)
+    axes = [(v["start"], v["end"]) for v in _blueprint_values(path, "TimeAxis:view_range")]
     assert len(axes) == 19  # reward and return, and each of 18 joints
-    assert set(axes) == {(0, round(seconds * 1.05 * 1e9))}
+    assert set(axes) == {(0, round(seconds * 1.25 * 1e9))}
+    from rerun.blueprint.components import Corner2D
+
+    assert _blueprint_values(path, "PlotLegend:corner") == [Corner2D.RightTop.value] * 19
 
 
 def _properties(data, group):
@@ -328,7 +333,8 @@ def test_view_compare_puts_two_designs_best_evaluations_side_by_side(lab):
     views = {name: origin for _, name, origin in _blueprint_views(compared)[0]}
     assert views["return — the sum of rewards, 1 = 0.066 m forward in a step"] == "/returns"
     seconds = evaluation.n_steps / evaluation.metadata["control_hz"]
-    assert _time_axes(compared) == [(0, round(seconds * 1.05 * 1e9))]  # past the end
+    axes = [(v["start"], v["end"]) for v in _blueprint_values(compared, "TimeAxis:view_range")]
+    assert axes == [(0, round(seconds * 1.25 * 1e9))]  # past the end, where the legend sits
 
 
 def test_the_proposals_recording_follows_each_stored_episode_during_a_run(lab):

@@ -102,12 +102,15 @@ class RobotNames:
 TITLE_SEPARATOR = " — "  # between a view's kind and what it shows: "robot — design-0003/episode-0012"
 
 
-TIME_ROOM = 0.05  # an episode's time axis runs this share past its end: rerun halves a label on the edge
+# an episode's time axis runs this share past its end: the plots' legends sit there, in the
+# top right corner, over no data (at the left they hid the episode's first second), and the last
+# tick's label shows whole (rerun halves a label on the edge)
+TIME_ROOM = 0.25
+EPISODE_LEGEND = rrb.PlotLegend(corner="RightTop")
 
 
 def time_axis(seconds: float) -> rrb.TimeAxis:
-    """The `time` axis of an episode `seconds` long, from its start to a little past its end, so
-    the last tick's label shows whole."""
+    """The `time` axis of an episode `seconds` long, from its start to TIME_ROOM past its end."""
     return rrb.TimeAxis(
         view_range=rrb.TimeRange(
             start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
@@ -121,14 +124,17 @@ def episode_blueprint(names: RobotNames, label: str, reward_unit: str, seconds: 
     beside reward and return (titled with what a reward of 1 pays for: rerun 0.41 draws no axis
     titles) and a tab per limb with each joint's target and measured position in one plot; under
     the robot, tabs for the events, the episode's facts and the design (the limbs' tabs alone fill
-    the tab bar at 1600 px). The plots' time axes span the episode's `seconds` and a little more
-    (`time_axis`)."""
+    the tab bar at 1600 px). The plots' time axes span the episode's `seconds` and room past its
+    end for their legends (`time_axis`)."""
     axis = time_axis(seconds)
     limb_tabs = [
         rrb.Vertical(
             *[
                 rrb.TimeSeriesView(
-                    name=names.joint_title(joint), origin=f"/{names.joint_entity(joint)}", axis_x=axis
+                    name=names.joint_title(joint),
+                    origin=f"/{names.joint_entity(joint)}",
+                    axis_x=axis,
+                    plot_legend=EPISODE_LEGEND,
                 )
                 for joint in joints
             ],
@@ -156,6 +162,7 @@ def episode_blueprint(names: RobotNames, label: str, reward_unit: str, seconds: 
                     name=f"reward and return{TITLE_SEPARATOR}reward {reward_unit}, return the sum",
                     origin="/rewards",
                     axis_x=axis,
+                    plot_legend=EPISODE_LEGEND,
                 ),
                 rrb.Tabs(*limb_tabs),
                 row_shares=[1, 2],
@@ -259,7 +266,7 @@ def comparison_blueprint(
     seen from behind and to the side so neither hides the other; their returns in one plot in the
     same colours (titled with what a reward of 1 pays for), their falls and ends as events, their
     figures and parameters in a table. The return plot's time axis spans the longer episode's
-    `seconds` and a little more."""
+    `seconds` and room past its end for its legend."""
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(
@@ -277,6 +284,7 @@ def comparison_blueprint(
                     name=f"return{TITLE_SEPARATOR}the sum of rewards, {reward_unit}",
                     origin="/returns",
                     axis_x=time_axis(seconds),
+                    plot_legend=EPISODE_LEGEND,
                 ),
                 rrb.TextLogView(name="events", origin="/events"),
                 rrb.TextDocumentView(name="designs", origin="/designs"),
