@@ -78,11 +78,11 @@ def test_each_weak_part_is_named_once_with_its_weakest_section_and_the_fix():
     )
     worst = report["weakest"]
     assert any(worst["section"] in line and worst["fix"] in line for line in lines)
-    # every end of every part: 3 sections an actuator end and one socket per end in tube mode (in
-    # solid mode, the printed beam instead of the sockets)
+    # every end of every part: 3 sections an actuator end and one socket per end in tube mode,
+    # and the tube itself (in solid mode, the printed beam instead of the sockets and the tube)
     ends = sum(2 for p in parts)  # an upper: two actuator ends; a lower: an actuator end and a foot
     actuator_ends = sum(1 if p.geometry.distal_torque is None else 2 for p in parts)
-    assert len(report["sections"]) == 3 * actuator_ends + ends
+    assert len(report["sections"]) == 3 * actuator_ends + ends + len(parts)
 
 
 def test_a_part_thinner_than_its_load_is_refused_naming_it_and_allow_weak_writes_it(tmp_path):
@@ -117,3 +117,21 @@ def test_the_printed_beam_is_checked_in_bending_against_the_circular_tube_formul
     thinner = replace(TEMPLATE, solid_wall=1.5)
     (weaker,) = [r for r in check_part(part, thinner, "solid", 200.0) if r["section"] == "beam (bending)"]
     assert weaker["margin"] < row["margin"] and "[solid] wall" in weaker["fix"]
+
+
+def test_in_tube_mode_the_stock_tube_is_checked_in_bending_against_its_metals_yield():
+    """The aluminium tube is bent by the larger of its ends' moments (the shoulder's 20 N*m on an
+    upper segment): sigma = M 32 D / (pi (D^4 - d^4)), the description's 30 x 26 mm tube, against
+    6061-T6's 276 MPa yield at the safety factor of 2; a metal a tenth as strong fails there."""
+    parts = design_parts(STOCK, "daisy", TEMPLATE, "tube")
+    upper = next(p for p in parts if p.name.endswith("upper"))
+    (row,) = [r for r in check_part(upper, TEMPLATE, "tube", 200.0) if r["section"] == "tube (bending)"]
+    outer, inner = 30.0, 26.0  # mm: hardware/daisy/robot.toml's stock tube
+    expected = 20.0e3 * 32 * outer / (np.pi * (outer**4 - inner**4))
+    assert row["stress_mpa"] == pytest.approx(expected, rel=1e-3)  # 17.3 MPa
+    assert row["allowable_mpa"] == 276.0
+    assert row["margin"] == pytest.approx(276.0 / (2 * expected) - 1, abs=1e-3)
+    soft = replace(TEMPLATE, tube_yield=27.6)
+    report = strength_report([upper], soft, "tube", 20.0)
+    (problem,) = strength_problems(report)
+    assert "tube (bending)" in problem and "[tube_stock] material" in problem

@@ -19,7 +19,9 @@ in the segment's frame (the beam along x, joint axes along y; fabrication/solids
   beam is the stock aluminium tube, far stronger than the printed ends);
 - in tube mode, a socket takes the beam's bending moment into its collar over its depth L:
   bearing 6 M / (D L^2), M = T at a joint end; at the foot, the whole robot's weight on the foot
-  times its lever to the socket's mouth (a landing on one foot).
+  times its lever to the socket's mouth (a landing on one foot); and the stock tube itself is
+  bent by the larger of those moments, sigma = M / S, against its metal's yield strength
+  ([tube_stock] yield_strength).
 A section's margin is allowable / (safety factor x stress) - 1: below 0 it is weaker than the
 template asks.
 """
@@ -128,6 +130,14 @@ def check_part(part: Part, template: SegmentTemplate, mode: str, robot_weight: f
                 file, f"{end} socket (bearing)", f"{moment / 1000:.3g} N*m, {why}",
                 6 * moment / (diameter * depth**2), rules.bearing, "[tube] socket_depth",
             )  # fmt: skip
+        # the stock tube, bent where the larger moment enters it (listed with the proximal end's file)
+        end, _, moment, why = max(sockets, key=lambda socket: socket[2])
+        inner = 2 * g.tube_inner
+        modulus = np.pi * (diameter**4 - inner**4) / (32 * diameter)
+        add(
+            proximal_file, "tube (bending)", f"{moment / 1000:.3g} N*m, {why}",
+            moment / modulus, template.tube_yield, "the tube's diameters (robot.toml) or [tube_stock] material",
+        )  # fmt: skip
     return rows
 
 

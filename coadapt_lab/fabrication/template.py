@@ -137,6 +137,7 @@ class SegmentTemplate:
     tube_material: str
     tube_density: float
     kerf: float
+    tube_yield: float  # MPa
 
     @classmethod
     def load(cls, path: Path | None = None) -> SegmentTemplate:
@@ -178,6 +179,7 @@ class SegmentTemplate:
             tube_material=stock.text("material"),
             tube_density=stock.number("density"),
             kerf=stock.number("kerf"),
+            tube_yield=stock.number("yield_strength"),
         )
 
 
