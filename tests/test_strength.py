@@ -135,3 +135,19 @@ def test_in_tube_mode_the_stock_tube_is_checked_in_bending_against_its_metals_yi
     report = strength_report([upper], soft, "tube", 20.0)
     (problem,) = strength_problems(report)
     assert "tube (bending)" in problem and "[tube_stock] material" in problem
+
+
+def test_the_bom_gives_each_screws_tightening_torque_from_the_plate_under_its_head(tmp_path):
+    """Preload F = T / (K d) (K = 0.2, Shigley) may press the PLA under an M3 head (5.5 mm on a
+    3.4 mm hole) with at most 26 MPa / 2: T = 0.2 x 13 MPa x 14.68 mm^2 x 3 mm = 0.11 N*m."""
+    from coadapt_lab.fabrication.export import write_parts
+    from coadapt_lab.fabrication.strength import screw_torque
+
+    area = np.pi / 4 * (5.5**2 - 3.4**2)
+    expected = 0.2 * (26.0 / 2) * area * 3.0 / 1000.0
+    assert screw_torque(TEMPLATE.output, TEMPLATE) == pytest.approx(expected, rel=1e-6)
+    _, bom = write_parts(STOCK, "design-0001", "daisy", tmp_path / "parts", mode="solid")
+    assert bom["screw_torque_nm"] == {"output": round(expected, 3), "housing": round(expected, 3)}
+    assert sum(f"at most {expected:.2f} N*m" in step for step in bom["assembly_order"]) == 2
+    wider = replace(TEMPLATE.output, screw_head_diameter=6.5)  # a bigger head bears on more plate
+    assert screw_torque(wider, TEMPLATE) > screw_torque(TEMPLATE.output, TEMPLATE)

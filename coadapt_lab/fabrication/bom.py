@@ -13,6 +13,7 @@ import trimesh
 
 from coadapt_lab.fabrication.parts import Part
 from coadapt_lab.fabrication.printing import print_pose, supports
+from coadapt_lab.fabrication.strength import screw_torque
 from coadapt_lab.fabrication.template import SegmentTemplate
 from coadapt_lab.robots.model import RobotModel
 
@@ -77,6 +78,10 @@ def bill_of_materials(
         ],
         "joint_limit_offsets": offsets,
         "interfaces": {i.kind: i.source for i in (template.output, template.housing)},
+        # N*m per screw, at most: the printed plate under the heads limits the preload (strength.py)
+        "screw_torque_nm": {
+            i.kind: round(screw_torque(i, template), 3) for i in (template.output, template.housing)
+        },
         "assembly_order": assembly_order(parts, template, mode),
     }
 
@@ -148,11 +153,14 @@ def assembly_order(parts: list[Part], template: SegmentTemplate, mode: str) -> l
             "glue": "glue the tube in (the bore leaves the adhesive's gap)",
         }[template.retention]
         steps.append(f"Push each tube into its proximal and distal ends, to the socket bottoms; {how}.")
+    output, housing = template.output, template.housing
     steps += [
         f"Bolt each segment's output plate (flat face down) to the output of the actuator that drives it, "
-        f"with {template.output.bolt_count} x {template.output.screw} {template.output.screw_length:g} mm.",
+        f"with {output.bolt_count} x {output.screw} {output.screw_length:g} mm, each tightened to at most "
+        f"{screw_torque(output, template):.2f} N*m (more crushes the printed plate under the head).",
         f"Bolt each upper segment's distal plate to the housing of the next actuator, with "
-        f"{template.housing.bolt_count} x {template.housing.screw} {template.housing.screw_length:g} mm.",
+        f"{housing.bolt_count} x {housing.screw} {housing.screw_length:g} mm, each tightened to at most "
+        f"{screw_torque(housing, template):.2f} N*m.",
         "A right-hand (mirrored) leg takes the same part turned over.",
         "Set the joint-limit offsets in the controller (software, listed above); then record the "
         "measured lengths with `coadapt-lab design as-built`.",

@@ -22,6 +22,7 @@ in the segment's frame (the beam along x, joint axes along y; fabrication/solids
   times its lever to the socket's mouth (a landing on one foot); and the stock tube itself is
   bent by the larger of those moments, sigma = M / S, against its metal's yield strength
   ([tube_stock] yield_strength).
+The screws' tightening torque follows from the plate under their heads (`screw_torque`).
 A section's margin is allowable / (safety factor x stress) - 1: below 0 it is weaker than the
 template asks.
 """
@@ -139,6 +140,16 @@ def check_part(part: Part, template: SegmentTemplate, mode: str, robot_weight: f
             moment / modulus, template.tube_yield, "the tube's diameters (robot.toml) or [tube_stock] material",
         )  # fmt: skip
     return rows
+
+
+def screw_torque(interface: Interface, template: SegmentTemplate) -> float:
+    """The most torque (N*m) to tighten one of an interface's screws with: the preload
+    F = T / (K d) may press the printed plate under the head with at most its bearing allowable
+    over the safety factor (a harder pull crushes the plate and the joint loosens)."""
+    rules = template.strength
+    area = np.pi / 4 * (interface.screw_head_diameter**2 - interface.bolt_hole_diameter**2)
+    preload = rules.bearing * area / rules.safety_factor  # N
+    return float(rules.nut_factor * preload * interface.screw_diameter / 1000.0)
 
 
 def strength_report(

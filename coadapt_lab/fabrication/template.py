@@ -65,6 +65,8 @@ class Interface:
     screw: str
     screw_length: float
     screw_mass: float  # g, one screw
+    screw_diameter: float
+    screw_head_diameter: float
 
     @classmethod
     def read(cls, path: Path, raw: dict[str, Any], kind: str) -> Interface:
@@ -73,8 +75,12 @@ class Interface:
             kind, t.text("source"), t.number("plate_diameter"), t.number("thickness"),
             t.number("bolt_count", integer=True), t.number("bolt_circle_diameter"), t.number("bolt_hole_diameter"),
             t.number("counterbore_diameter"), t.number("counterbore_depth"), t.text("screw"), t.number("screw_length"),
-            t.number("screw_mass"),
+            t.number("screw_mass"), t.number("screw_diameter"), t.number("screw_head_diameter"),
         )  # fmt: skip
+        if not interface.screw_diameter < interface.bolt_hole_diameter:
+            raise t.fail("screw_diameter", f"less than bolt_hole_diameter ({interface.bolt_hole_diameter:g} mm)")
+        if not interface.bolt_hole_diameter < interface.screw_head_diameter <= interface.counterbore_diameter:
+            raise t.fail("screw_head_diameter", "more than bolt_hole_diameter and at most counterbore_diameter")
         if interface.bolt_circle_diameter + interface.counterbore_diameter >= interface.plate_diameter:
             raise t.fail("bolt_circle_diameter", "a bolt circle whose counterbores fit inside plate_diameter")
         if interface.counterbore_depth >= interface.thickness:
@@ -94,6 +100,7 @@ class StrengthRules:
     shear: float
     bearing: float
     source: str
+    nut_factor: float  # K in T = K F d
 
     @classmethod
     def read(cls, path: Path, raw: dict[str, Any]) -> StrengthRules:
@@ -104,6 +111,7 @@ class StrengthRules:
             t.number("shear"),
             t.number("bearing"),
             t.text("source"),
+            t.number("nut_factor"),
         )
 
 
