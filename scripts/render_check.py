@@ -22,11 +22,14 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 SETTLE_S = 3.0
+SCREENSHOT_TRIES = 3
 EPISODE_VIEWS = {("3D", "robot"), ("TimeSeries", "reward and return"), ("TextLog", "events")}
 # each expected to draw at the last design (the predicted value and the search are empty while
 # every design is an initial one, as in the demonstration project)
@@ -144,14 +147,32 @@ def check(client, path: Path, expected: set[tuple[str, str]], screenshot: Path) 
         timeline.name,
     )
     screenshot.parent.mkdir(parents=True, exist_ok=True)
-    client.save_screenshot(str(screenshot))
-    for view in state.views:
+    saved = _screenshot(
+        lambda: client.save_screenshot(str(screenshot)) or True, f"{path.name}: the window", problems
+    )
+    for view in state.views if saved else []:
         if view.view_class in ("3D", "2D"):
-            pixels = np.asarray(Image.open(io.BytesIO(client.take_screenshot(view.view_id))).convert("L"))
-            if pixels.std() < 2.0:
+            image = _screenshot(
+                lambda view_id=view.view_id: client.take_screenshot(view_id),
+                f"{path.name}: view {view.name!r}",
+                problems,
+            )
+            if image is not None and np.asarray(Image.open(io.BytesIO(image)).convert("L")).std() < 2.0:
                 problems.append(f"{path.name}: view {view.name!r} is blank")
     client.close(store_ids=[store])
     return problems
+
+
+def _screenshot(take: Callable[[], Any], what: str, problems: list[str]) -> Any:
+    """`take()`'s answer, tried SCREENSHOT_TRIES times: a software renderer under load can miss
+    the viewer's 15 s answer. None, and one problem line naming `what`, if every try failed."""
+    for attempt in range(SCREENSHOT_TRIES):
+        try:
+            return take()
+        except Exception as error:  # the viewer's timeout comes back as whatever its binding raises
+            if attempt == SCREENSHOT_TRIES - 1:
+                problems.append(f"{what}: no screenshot after {SCREENSHOT_TRIES} tries ({error})")
+    return None
 
 
 def main() -> int:

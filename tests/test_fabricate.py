@@ -223,6 +223,11 @@ def test_bad_input_is_refused_and_nothing_is_written(project, tmp_path):
             ("counterbore_depth = 5.5", "counterbore_depth = 13.0"),
             ("counterbore_depth", "less than thickness"),
         ),
+        (
+            ("screw_head_diameter = 5.5", "screw_head_diameter = 8.0"),
+            ("[interfaces.output] screw_head_diameter", "at most counterbore_diameter"),
+        ),
+        (("yield_strength = 276.0", 'yield_strength = "high"'), ("[tube_stock] yield_strength", "a number")),
     ):
         broken.write_text(text.replace(*change, 1))
         assert_user_error(run_cli("export-parts", "--template", str(broken), "-p", root), *needles)

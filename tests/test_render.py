@@ -55,3 +55,32 @@ def test_a_plot_whose_data_sits_on_another_timeline_is_found_empty(tmp_path):
              (("search", "/elsewhere"), ("value", "/drawn"), ("style only", "/series"), ("notes", "/notes"))]  # fmt: skip
     empty = views_without_data(path, views, "design")
     assert [line.split("view ")[1].split(" has")[0] for line in empty] == ["'search'", "'style only'"]
+
+
+def test_a_screenshot_that_times_out_is_tried_again_and_then_named_not_raised():
+    """Item 5 of issue 38: a software renderer under load can miss the viewer's 15 s answer."""
+    sys.path.insert(0, str(SCRIPT.parent))
+    from render_check import SCREENSHOT_TRIES, _screenshot
+
+    answers = iter([TimeoutError("no answer in 15 s"), TimeoutError("no answer in 15 s"), b"png"])
+
+    def slow_then_fine():
+        answer = next(answers)
+        if isinstance(answer, Exception):
+            raise answer
+        return answer
+
+    problems: list[str] = []
+    assert _screenshot(slow_then_fine, "episode.rrd: view 'robot'", problems) == b"png" and problems == []
+
+    calls = []
+
+    def never(calls=calls):
+        calls.append(1)
+        raise RuntimeError("viewer did not answer")
+
+    assert _screenshot(never, "episode.rrd: view 'robot'", problems) is None
+    assert len(calls) == SCREENSHOT_TRIES
+    assert problems == [
+        f"episode.rrd: view 'robot': no screenshot after {SCREENSHOT_TRIES} tries (viewer did not answer)"
+    ]

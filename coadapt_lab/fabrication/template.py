@@ -78,9 +78,13 @@ class Interface:
             t.number("screw_mass"), t.number("screw_diameter"), t.number("screw_head_diameter"),
         )  # fmt: skip
         if not interface.screw_diameter < interface.bolt_hole_diameter:
-            raise t.fail("screw_diameter", f"less than bolt_hole_diameter ({interface.bolt_hole_diameter:g} mm)")
+            raise t.fail(
+                "screw_diameter", f"less than bolt_hole_diameter ({interface.bolt_hole_diameter:g} mm)"
+            )
         if not interface.bolt_hole_diameter < interface.screw_head_diameter <= interface.counterbore_diameter:
-            raise t.fail("screw_head_diameter", "more than bolt_hole_diameter and at most counterbore_diameter")
+            raise t.fail(
+                "screw_head_diameter", "more than bolt_hole_diameter and at most counterbore_diameter"
+            )
         if interface.bolt_circle_diameter + interface.counterbore_diameter >= interface.plate_diameter:
             raise t.fail("bolt_circle_diameter", "a bolt circle whose counterbores fit inside plate_diameter")
         if interface.counterbore_depth >= interface.thickness:
