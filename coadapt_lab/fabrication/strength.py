@@ -16,7 +16,7 @@ in the segment's frame (the beam along x, joint axes along y; fabrication/solids
   hole's diameter times the plate under the counterbore;
 - in solid mode the printed beam, a round tube of the template's wall, bent by T at the joint:
   sigma = T / S, S = pi (D^4 - d^4) / (32 D) (its print is as solid as the wall; in tube mode the
-  beam is the stock aluminium tube, far stronger than the printed ends);
+  beam is the stock aluminium tube, checked below);
 - in tube mode, a socket takes the beam's bending moment into its collar over its depth L:
   bearing 6 M / (D L^2), M = T at a joint end; at the foot, the whole robot's weight on the foot
   times its lever to the socket's mouth (a landing on one foot); and the stock tube itself is
@@ -132,7 +132,7 @@ def check_part(part: Part, template: SegmentTemplate, mode: str, robot_weight: f
                 6 * moment / (diameter * depth**2), rules.bearing, "[tube] socket_depth",
             )  # fmt: skip
         # the stock tube, bent where the larger moment enters it (listed with the proximal end's file)
-        end, _, moment, why = max(sockets, key=lambda socket: socket[2])
+        _, _, moment, why = max(sockets, key=lambda socket: socket[2])
         inner = 2 * g.tube_inner
         modulus = np.pi * (diameter**4 - inner**4) / (32 * diameter)
         add(
