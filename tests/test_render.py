@@ -75,7 +75,7 @@ def test_a_screenshot_that_times_out_is_tried_again_and_then_named_not_raised():
 
     calls = []
 
-    def never(calls=calls):
+    def never():
         calls.append(1)
         raise RuntimeError("viewer did not answer")
 
