@@ -1,5 +1,5 @@
 """The support check: which bodies can carry themselves on their actuators, standing and on a
-tripod, judged quasi-statically from the robot model (and held against the simulation)."""
+tripod, judged by their static equilibrium on pinned feet (and held against the simulation)."""
 
 import numpy as np
 import pytest
@@ -37,14 +37,46 @@ def test_all_segments_at_half_a_metre_cannot_carry_a_tripod(space):
     )
 
 
-def test_long_upper_segments_sag_the_chassis_below_the_clearance(space):
-    check = check_support(lengths(space, 0.5, ("upper",)), "daisy", CLEARANCE)
+def test_long_upper_segments_on_short_lower_ones_sag_the_chassis_below_the_clearance(space):
+    design = space.from_mapping(
+        {n: 0.3 if n.endswith("upper") else 0.15 for n in space.names if n.endswith(("upper", "lower"))},
+        base=space.original(),
+    )
+    check = check_support(design, "daisy", CLEARANCE)
     assert not check.stands and "sags" in check.reason and "min_clearance" in check.reason
-    assert check_support(lengths(space, 0.5, ("upper",)), "daisy", 0.0).reason != check.reason
+    assert 0.0 < check.clearance_m < CLEARANCE
+    assert check_support(design, "daisy", 0.0).reason != check.reason
 
 
-@pytest.mark.parametrize("value", [0.15, 0.325])
-def test_the_quasi_static_loads_agree_with_the_simulation_holding_a_tripod(space, value):
+def test_a_foot_that_needs_more_friction_than_counted_on_is_refused(space, monkeypatch):
+    import coadapt_lab.robots.support as support
+
+    monkeypatch.setattr(support, "FRICTION", 0.05)
+    check = check_support(space.original(), "daisy", CLEARANCE)
+    assert not check.stands and "friction" in check.reason and "(counted on: 0.05)" in check.reason
+
+
+def test_a_body_on_uneven_legs_rocks_onto_the_feet_that_carry_it(space):
+    """Its longest (middle) legs and the rear ones take it first with the centre of mass just
+    over them; under its weight it rocks forward onto the front feet and stands on all six (as
+    PyBullet's body does): the check must not call it tipped over."""
+    design = space.from_mapping(
+        {
+            "front_upper": 0.5, "front_lower": 0.37, "middle_upper": 0.345, "middle_lower": 0.477,
+            "rear_upper": 0.464, "rear_lower": 0.437, "front_base_offset": 0.192,
+            "middle_base_offset": 0.185, "rear_base_offset": 0.15,
+        }
+    )  # fmt: skip
+    check = check_support(design, "daisy", CLEARANCE)
+    assert "tips" not in check.reason and "standing on all legs" not in check.reason
+
+
+@pytest.mark.parametrize("value", [0.15, 0.2, 0.25])
+def test_the_equilibrium_loads_agree_with_the_simulation_holding_a_tripod(space, value):
+    """Within 0.04 of a joint's limit where PyBullet's body comes to rest on the tripod (a fixed
+    number of sag iterations said 0.38 at 0.15 m, 0.65 at 0.25 m where PyBullet settles at 0.33
+    and 0.57). The stock design's does not: lifted at once, its body overshoots the static
+    sag, the lifted feet come down and the front elbow saturates after a second."""
     design = lengths(space, value)
     predicted = 1 - check_support(design, "daisy", CLEARANCE).torque_margin
     sim = PyBulletSimAdapter()
@@ -58,7 +90,7 @@ def test_the_quasi_static_loads_agree_with_the_simulation_holding_a_tripod(space
         loads.append(np.abs(info["joint_torques"]) / sim.model.effort_limits)
     sim.close()
     measured = np.median(np.asarray(loads[-10:]), axis=0).max()
-    assert measured == pytest.approx(predicted, abs=0.2)
+    assert measured == pytest.approx(predicted, abs=0.04)
 
 
 def test_the_oracle_checks_each_design_once(space, monkeypatch):

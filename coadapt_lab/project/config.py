@@ -111,7 +111,7 @@ class ProposalConfig:
     length_resolution: float = 0.0  # m; 0 = continuous
     infeasible_distance: float = 0.05  # in the [-1, 1]-scaled design space
     support_check: bool = (
-        True  # propose only designs that stand and hold a tripod (a quasi-static check: support.py)
+        True  # propose only designs that stand and hold a tripod (a static equilibrium: support.py)
     )
     min_clearance: float = 0.05  # m, least gap under the chassis standing (all legs; a gait group)
 

@@ -431,12 +431,12 @@ class RobotModel:
         frames = {self.description.root: world}
         # every joint's motion at once (Rodrigues, vectorised), then one product per joint:
         # leg odometry runs this at the modules' 200 Hz
-        axes = self._joint_axes
+        axes = self.joint_axis_skews
         q = np.asarray(joint_positions, dtype=float)[:, None, None]
         motion = np.zeros((len(self.joints), 4, 4))
         motion[:, :3, :3] = np.eye(3) + np.sin(q) * axes + (1 - np.cos(q)) * (axes @ axes)
         motion[:, 3, 3] = 1.0
-        local = self._joint_offsets @ motion
+        local = self.joint_offsets @ motion
         for joint, transform in zip(self.joints, local):
             frames[joint.child] = frames[joint.parent] @ transform
         for frame, (link, origin, _) in self.contact_points.items():
@@ -472,14 +472,14 @@ class RobotModel:
         return feet[..., 2] - radii < touch, feet, root, body
 
     @functools.cached_property
-    def _joint_axes(self) -> np.ndarray:
+    def joint_axis_skews(self) -> np.ndarray:
         """(n, 3, 3) cross-product matrices of the joints' unit axes."""
         return np.array(
             [[[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]] for x, y, z in (j.axis for j in self.joints)]
         )
 
     @functools.cached_property
-    def _joint_offsets(self) -> np.ndarray:
+    def joint_offsets(self) -> np.ndarray:
         """(n, 4, 4) each joint's fixed transform from its parent's frame (its origin)."""
         offsets = np.tile(np.eye(4), (len(self.joints), 1, 1))
         for offset, joint in zip(offsets, self.joints):

@@ -1,23 +1,33 @@
-"""Can a design carry itself? A quasi-static check from the robot model and its actuators, run
-before any design is proposed (and when the lab records one).
+"""Can a design carry itself? Its static equilibrium from the robot model and its actuators,
+solved before any design is proposed (and when the lab records one).
 
-Two supports are checked: standing on all legs, and on the first group of the robot's gait (for
-Daisy a tripod, the other three legs lifted), the support a walking gait needs at every step. For each, the feet carry the robot's
-weight by statics (vertical forces from the balance of forces and moments), and each stance foot
-may push inwards with a common friction force up to `FRICTION` times its load (for a tripod or
-six legs spread evenly around the body these inward forces cancel, so statics allows them); the
-force is chosen to spare the joints most. Each joint then needs a torque; its position controller
-delivers it by sagging (torque / kp) below its target, and the sagged pose is solved again
-until it settles. A design fails when a joint needs more than its controller's output limit, the
-tripod would tip (the centre of mass outside its feet), or the chassis sags below the clearance.
+Two supports are checked in turn: standing on all legs, and on the first group of the robot's
+gait (for Daisy a tripod, the other three legs lifted as high as the gait needs), the support a
+walking gait needs at every step. For each, the body is set down stiff (every joint at its
+target) on the feet that take it first: the face of their convex hull with the centre of mass
+over it. Friction pins those feet where they touch. Then its weight comes on and the chassis
+settles where the position controllers' sag torques (kp times target minus angle), the links'
+weights and the feet's ground forces balance: six equations in the chassis's six degrees of
+freedom, solved by Newton (a first Jacobian from the legs' stiffness, then Broyden's updates);
+each stance leg's angles follow from its pinned foot, its ground force from its torques. On all
+legs, a foot that sags onto the ground is pinned where it lands, one the ground would have to
+pull lets go, and a body left on fewer than three feet rocks over onto others; where that needs
+it, the weight comes on in steps. A design fails when a joint needs more than its controller's
+output limit, the legs give way (no equilibrium carries the weight), the body tips, a foot needs
+more friction than `FRICTION`, or the chassis sags below the clearance.
 
-Held against the simulation (tests/test_support.py): the stock design's tripod needs 0.84 of a
-joint's limit here and 0.75 in PyBullet holding the same tripod (0.38 and 0.33 with 0.15 m
-segments): the check errs on the side of caution.
+Held against the simulation (tests/test_support.py): where PyBullet's body comes to rest on the
+tripod the loads agree within 0.02 of a joint's limit (0.15 m segments 0.35 here, 0.34 there;
+0.25 m 0.59 and 0.57); the check before (a fixed number of sag iterations) said 0.38 and 0.65.
+The stock tripod lifted at once does not come to rest in PyBullet (its body overshoots the
+static sag, the lifted feet come down and the front elbow saturates): a static margin of 22 %
+is not a dynamic one. A check costs 8-12 ms on a standing design, 50-80 ms on one that fails.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -27,11 +37,16 @@ from coadapt_lab.robots.actuators import Actuators
 from coadapt_lab.robots.designs import Design
 from coadapt_lab.robots.gaits import Gait
 from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.rotations import matrices_to_quats
 
 GRAVITY = 9.81  # m/s^2
 FRICTION = 0.6  # friction coefficient counted on: rubber feet on a lab floor, below the sim's 1.0
-N_FRICTION_STEPS = 25  # inward friction forces tried, from 0 to the most allowed
-N_SAG_ITERATIONS = 4  # re-solves of the sagged pose
+TOUCH = 1e-3  # m: a foot this close to the face the stiff body rests on carries it from the start
+TOLERANCE = 1e-4  # share of the weight left unbalanced (as force, and as moment over MOMENT_ARM)
+MOMENT_ARM = 0.1  # m: moments are balanced as forces at this lever
+MAX_ITERATIONS = 12
+FINITE_STEP = 1e-6  # m and rad: the differences' step where the stiffness estimate goes stale
+LOAD_STEPS = (0.25, 0.5, 0.75, 1.0)  # shares of the weight put on in turn where all at once fails
 
 
 @dataclass(frozen=True)
@@ -45,80 +60,428 @@ class SupportCheck:
         return asdict(self)
 
 
-def _triple(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
-    """a . (b x c) for 3-vectors (np.cross costs more than the whole check at this size)."""
-    return float(
-        a[0] * (b[1] * c[2] - b[2] * c[1])
-        + a[1] * (b[2] * c[0] - b[0] * c[2])
-        + a[2] * (b[0] * c[1] - b[1] * c[0])
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (np.cross's axis handling costs more than the product here)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _apply(rotations: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) @ (..., 3) vector by vector."""
+    return (rotations @ vectors[..., None])[..., 0]
+
+
+def _rotation(vector: np.ndarray) -> np.ndarray:
+    """The rotation by a rotation vector (axis times angle), Rodrigues."""
+    angle = float(np.linalg.norm(vector))
+    if angle < 1e-12:
+        return np.eye(3)
+    x, y, z = vector / angle
+    skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * (skew @ skew)
+
+
+@dataclass(frozen=True)
+class _LegState:
+    """Where the legs' joints, axes, link centres of mass and feet are, in the chassis frame."""
+
+    angles: np.ndarray  # (legs, joints)
+    origins: np.ndarray  # (legs, joints, 3)
+    axes: np.ndarray  # (legs, joints, 3)
+    centres: np.ndarray  # (legs, joints, 3): the centre of mass of the link each joint turns
+    feet: np.ndarray  # (legs, 3)
+
+    def jacobians(self) -> np.ndarray:
+        """(legs, joints, 3): row j is joint j's torque per newton of force on the foot."""
+        return _cross(self.axes, self.feet[:, None, :] - self.origins)
+
+
+class _Legs:
+    """Every limb as a serial chain from the chassis, all limbs at once (numpy over limbs)."""
+
+    def __init__(self, model: RobotModel):
+        self.index = np.array([model.limb_joints(k) for k in range(len(model.limbs))])
+        self.offsets = model.joint_offsets[self.index]  # (legs, joints, 4, 4)
+        self.skews = model.joint_axis_skews[self.index]
+        self.skews_squared = self.skews @ self.skews
+        self.axes = np.array([joint.axis for joint in model.joints])[self.index][..., None]
+        links = [[model.link(model.joints[j].child).inertial for j in row] for row in self.index]
+        self.masses = np.array([[link.mass for link in row] for row in links])
+        # each link's centre of mass, homogeneous, as a column: (legs, joints, 4, 1)
+        self.centres = np.array([[[*link.com, 1.0] for link in row] for row in links])[..., None]
+        feet = [model.contact_points[f"{limb.name}/foot"][1] for limb in model.limbs]
+        self.feet = np.array([[*foot, 1.0] for foot in feet])[..., None]
+        root = model.link(model.description.root).inertial
+        self.root_mass, self.root_centre = root.mass, np.asarray(root.com)
+        self.total_mass = self.root_mass + float(self.masses.sum())
+        # the mass a joint turns (its link's and every link beyond it)
+        self.masses_beyond = np.cumsum(self.masses[:, ::-1], axis=1)[:, ::-1]
+
+    def state(self, angles: np.ndarray) -> _LegState:
+        turn = angles[..., None, None]
+        local = self.offsets.copy()
+        local[..., :3, :3] = local[..., :3, :3] @ (
+            np.eye(3) + np.sin(turn) * self.skews + (1 - np.cos(turn)) * self.skews_squared
+        )
+        frames = local.copy()  # each joint's child frame in the chassis frame
+        for j in range(1, angles.shape[1]):
+            frames[:, j] = frames[:, j - 1] @ local[:, j]
+        return _LegState(
+            angles,
+            frames[..., :3, 3],
+            (frames[..., :3, :3] @ self.axes)[..., 0],
+            (frames @ self.centres)[..., :3, 0],
+            (frames[:, -1] @ self.feet)[:, :3, 0],
+        )
+
+    def reach(self, angles: np.ndarray, targets: np.ndarray, stance: np.ndarray) -> _LegState:
+        """The legs with the stance legs' feet moved to `targets` (chassis frame) by Newton on
+        each leg's angles, from `angles`. Raises LinAlgError where a leg cannot (straight)."""
+        angles = angles.copy()
+        for _ in range(20):
+            state = self.state(angles)
+            error = targets - state.feet[stance]
+            if np.abs(error).max() < 1e-9:
+                return state
+            rows = state.jacobians()[stance]  # foot motion per joint: the transpose of the torque rows
+            angles[stance] += np.linalg.solve(np.swapaxes(rows, 1, 2), error[..., None])[..., 0]
+        raise np.linalg.LinAlgError("the leg does not reach its foot")
+
+    def gravity_torques(self, state: _LegState, gravity: np.ndarray) -> np.ndarray:
+        """(legs, joints) each joint's torque from the weight of the links it turns: about joint
+        j, (sum over links beyond it of m c - their mass times o_j) x g, along its axis."""
+        moments = np.cumsum((self.masses[..., None] * state.centres)[:, ::-1], axis=1)[:, ::-1]
+        levers = moments - self.masses_beyond[..., None] * state.origins
+        return (state.axes * _cross(levers, np.broadcast_to(gravity, levers.shape))).sum(axis=-1)
+
+    def centre_of_mass(self, state: _LegState) -> np.ndarray:
+        moment = self.root_mass * self.root_centre + (self.masses[..., None] * state.centres).sum(axis=(0, 1))
+        return moment / self.total_mass
+
+
+@dataclass(frozen=True)
+class _Trial:
+    """One chassis pose tried by the solve: its motion `x` from the set-down pose (position in
+    the world, turn in its own axes), that pose, the legs there and the stance feet's ground
+    forces (chassis frame)."""
+
+    x: np.ndarray
+    rotation: np.ndarray
+    position: np.ndarray
+    state: _LegState
+    forces: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Rest:
+    """The body at rest on pinned feet: world rotation and position of the chassis, the joints'
+    torques, the stance feet's ground forces (world), the share of its weight they carry (below
+    1 where the legs give way under more), or why there is none."""
+
+    rotation: np.ndarray
+    position: np.ndarray
+    torques: np.ndarray  # (legs, joints)
+    stance: np.ndarray  # the feet on the ground
+    forces: np.ndarray  # (stance, 3)
+    share: float = 1.0
+    failure: str = ""  # "", "tips" or "gives way"
+
+
+def _set_down(feet: np.ndarray, centre: np.ndarray, legs: tuple[int, ...]) -> tuple[np.ndarray, ...] | None:
+    """(stance feet, chassis rotation) of the stiff body resting on `legs`' feet (chassis frame):
+    the face of their hull with every other foot on or above it and the centre of mass over it,
+    the least tilted such face; None if there is none (it tips)."""
+    trios = np.array(list(itertools.combinations(legs, 3)))
+    a, b, c = (feet[trios[:, k]] for k in range(3))
+    normals = _cross(b - a, c - a)
+    sizes = np.linalg.norm(normals, axis=1)
+    normals = normals / np.maximum(sizes, 1e-12)[:, None] * np.where(normals[:, 2] < 0, -1.0, 1.0)[:, None]
+    heights = np.einsum("tlk,tk->tl", feet[list(legs)][None] - a[:, None], normals)  # above each face
+    # the centre of mass straight down (along -normal) in the triangle: barycentric weights
+    edges = np.stack([b - a, c - a], axis=2)  # (trios, 3, 2)
+    across = np.swapaxes(edges, 1, 2)
+    weights = np.linalg.solve(across @ edges + 1e-15 * np.eye(2), across @ (centre - a)[..., None])[..., 0]
+    rests = (
+        (sizes > 1e-9)
+        & (heights.min(axis=1) >= -TOUCH)
+        & (weights.min(axis=1) >= 0)
+        & (weights.sum(axis=1) <= 1)
     )
+    if not rests.any():
+        return None
+    face = int(np.where(rests, normals[:, 2], -np.inf).argmax())
+    stance = np.array(legs)[heights[face] <= TOUCH]
+    turn = _cross(normals[face], np.array([0.0, 0.0, 1.0]))  # the chassis turned so that the face is level
+    sine = float(np.linalg.norm(turn))
+    rotation = _rotation(turn / sine * np.arcsin(min(sine, 1.0))) if sine > 1e-12 else np.eye(3)
+    return stance, rotation
 
 
-def _support_loads(
-    model: RobotModel, actuators: Actuators, legs: tuple[int, ...]
-) -> tuple[np.ndarray, float, str]:
-    """(per-joint load as a share of its limit, chassis height, "" or why it tips) for the
-    robot standing on `legs`, in the pose its controllers sag to."""
-    weight = model.total_mass * GRAVITY
-    pose = model.stand_pose.copy()
-    loads = np.zeros(model.n_joints)
-    height = 0.0
-    for _ in range(N_SAG_ITERATIONS):
-        frames = model.forward_kinematics(pose)
-        feet = np.array([frames[f"{model.limbs[k].name}/foot"][:3, 3] for k in legs])
-        height = model.foot_radius - feet[:, 2].min()
-        # vertical forces: sum f = W and no moment about the centre of mass (at the origin)
-        balance = np.vstack([np.ones(len(legs)), feet[:, 0], feet[:, 1]])
-        vertical = balance.T @ np.linalg.solve(balance @ balance.T, [weight, 0.0, 0.0])
-        if vertical.min() <= 0:
-            return loads, height, "the centre of mass lies outside its feet"
-        # each joint's torque is linear in the foot forces: per unit of vertical load and of inward push
-        per_vertical, per_inward = np.zeros(model.n_joints), np.zeros(model.n_joints)
-        for k, leg in enumerate(legs):
-            inward = np.array([*(-feet[k, :2] / np.linalg.norm(feet[k, :2])), 0.0])
-            for j in model.limb_joints(leg):
-                joint, frame = model.joints[j], frames[model.joints[j].child]
-                axis, lever = frame[:3, :3] @ np.asarray(joint.axis), feet[k] - frame[:3, 3]
-                # the motor holds against the ground's moment (lever x force) about its axis
-                per_vertical[j] = -vertical[k] * (lever[1] * axis[0] - lever[0] * axis[1])
-                per_inward[j] = -_triple(axis, lever, inward)
-        pushes = np.linspace(0.0, FRICTION * vertical.min(), N_FRICTION_STEPS)[:, None]
-        candidates = per_vertical + pushes * per_inward  # (pushes, joints)
-        best = int((np.abs(candidates) / actuators.effort_limit).max(axis=1).argmin())
-        torques = candidates[best]
-        loads = np.abs(torques) / actuators.effort_limit
-        if loads.max() > 1.0:
-            break
-        pose = model.stand_pose - torques / actuators.kp
-    return loads, height, ""
+def _rest(
+    model: RobotModel, legs: _Legs, actuators: Actuators, targets: np.ndarray, group: tuple[int, ...]
+) -> _Rest:
+    """The equilibrium of the body set down on `group`'s feet with its joints aiming at `targets`
+    ((legs, joints)), its weight on (module docstring)."""
+    kp = actuators.kp[legs.index]
+    stiff = legs.state(targets)
+    placed = _set_down(stiff.feet, legs.centre_of_mass(stiff), group)
+    if placed is None:
+        return _Rest(
+            np.eye(3), np.zeros(3), np.zeros_like(targets), np.array(group), np.zeros((0, 3)), failure="tips"
+        )
+    stance, start = placed
+    lift = model.foot_radius - (start @ stiff.feet[stance[0]])[2]
+    pinned = stiff.feet @ start.T + [0.0, 0.0, lift]  # every foot's world place as set down
+    lands = len(group) == len(model.limbs)  # on all legs any foot may carry; in a gait's step, the group's
+    return _Balance(legs, kp, targets, start, lift, model.foot_radius, lands).on(pinned, stance)
+
+
+def _skews(vectors: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) cross-product matrices: skews(a) @ b == a x b."""
+    x, y, z = vectors[..., 0], vectors[..., 1], vectors[..., 2]
+    zero = np.zeros_like(x)
+    return np.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=-1).reshape(vectors.shape + (3,))
+
+
+def _stiffness(legs: _Legs, kp: np.ndarray, found: _Trial, stance: np.ndarray, share: float) -> np.ndarray:
+    """(6, 6) how the imbalance changes with the chassis's position (world) and turn (its own
+    axes), to first order: each pinned foot moves against the chassis by -R^T dt + p x dw, and
+    its leg pushes back with its joints' stiffness through its Jacobian; the weight turns with
+    the frame. The first guess of the solve; Broyden's updates refine it."""
+    rotation, state, forces = found.rotation, found.state, found.forces
+    rows = state.jacobians()[stance]  # (stance, joints, 3)
+    inverse = np.linalg.inv(rows)  # force per torque
+    feet_stiffness = inverse @ (kp[stance][..., None] * np.swapaxes(inverse, 1, 2))  # (stance, 3, 3)
+    feet = state.feet[stance]
+    moves = np.concatenate(
+        [np.broadcast_to(-rotation.T, (len(stance), 3, 3)), _skews(feet)], axis=2
+    )  # (stance, 3, 6): the foot's motion in the chassis frame per chassis motion
+    pushes = feet_stiffness @ moves
+    gravity = rotation.T @ [0.0, 0.0, -GRAVITY * share] * legs.total_mass
+    turned = np.zeros((3, 6))
+    turned[:, 3:] = _skews(gravity)  # the weight's change in chassis axes as the chassis turns
+    force = pushes.sum(axis=0) + turned
+    moment = (_skews(feet) @ pushes - _skews(forces) @ moves).sum(axis=0)
+    moment += _skews(legs.centre_of_mass(state)) @ turned
+    return np.vstack([force, moment / MOMENT_ARM])
+
+
+class _Balance:
+    """Where the chassis comes to rest on pinned feet: the forces and moments on the body
+    balanced by Newton with Broyden updates over its position (world) and turn (its own axes)."""
+
+    def __init__(
+        self,
+        legs: _Legs,
+        kp: np.ndarray,
+        targets: np.ndarray,
+        start: np.ndarray,
+        lift: float,
+        radius: float,
+        lands: bool,
+    ):
+        self.legs, self.kp, self.targets, self.start, self.lift = legs, kp, targets, start, lift
+        self.radius = radius  # the feet's: a foot's centre this high touches the ground
+        # whether a lifted foot may come down and carry: not in a gait's step, where the lifted
+        # legs are taken as high as the gait needs (how high is the gait's, not the body's, choice)
+        self.lands = lands
+
+    def on(self, pinned: np.ndarray, stance: np.ndarray) -> _Rest:
+        """At rest on the `stance` feet, pinned at `pinned` (world, every foot's; the others' are
+        ignored): all the weight at once where no foot changes, else in LOAD_STEPS. A foot the
+        ground would have to pull lets go; where the lifted feet may land (`self.lands`), one that
+        sinks onto the ground is pinned where it lands, and where the legs would give way the body
+        sinks onto its lowest lifted foot; else the first is a failure, and so is the second."""
+        self.angles = self.targets.copy()
+        found, settled = self._solve(pinned[stance], stance, 1.0, np.zeros(6))
+        if settled and not any(self._changes(found, stance)):
+            return self._rest(found, stance, 1.0)
+        self.angles, x, pinned, last = self.targets.copy(), np.zeros(6), pinned.copy(), None
+        for share in LOAD_STEPS:
+            for _ in range(2 * len(self.targets)):  # the feet that land or let go at this share
+                found, settled = self._solve(pinned[stance], stance, share, x)
+                if settled:
+                    landed, pulling = self._changes(found, stance)
+                else:  # no balance at this share: the body sinks onto its lowest lifted foot
+                    landed, pulling = (self._lowest_lifted(last[0], stance) if last else []), []
+                    if not landed or not self.lands:
+                        return self._failed(last, stance, "gives way")
+                    found = last[0]
+                    self.angles = found.state.angles
+                if not landed and not pulling:
+                    break
+                if landed:
+                    world = found.state.feet[landed] @ found.rotation.T + found.position
+                    pinned[landed] = np.column_stack([world[:, :2], np.full(len(landed), self.radius)])
+                    stance = np.array(sorted({*stance.tolist(), *landed}))
+                else:
+                    stance = stance[stance != pulling[0]]
+                    if len(stance) < 3:
+                        if not self.lands:
+                            return dataclasses.replace(self._rest(found, stance, share), failure="tips")
+                        # it rocks over onto other feet: set down again as it is now, sagged
+                        placed = self._set_down_again(found.state)
+                        if placed is None:
+                            return dataclasses.replace(self._rest(found, stance, share), failure="tips")
+                        stance, pinned = placed
+                        found = dataclasses.replace(found, x=np.zeros(6))
+                x = found.x
+            x, last = found.x, (found, stance, share)
+        return self._rest(found, stance, 1.0)
+
+    def _set_down_again(self, state: _LegState) -> tuple[np.ndarray, np.ndarray] | None:
+        """(stance, every foot's pinned place) of the body set down afresh in its sagged shape."""
+        placed = _set_down(state.feet, self.legs.centre_of_mass(state), tuple(range(len(self.targets))))
+        if placed is None:
+            return None
+        stance, self.start = placed
+        self.lift = self.radius - (self.start @ state.feet[stance[0]])[2]
+        return stance, state.feet @ self.start.T + [0.0, 0.0, self.lift]
+
+    def _failed(self, last: tuple[_Trial, np.ndarray, float] | None, stance: np.ndarray, why: str) -> _Rest:
+        """The last balance reached before `why`, marked so."""
+        if last is None:
+            return _Rest(
+                self.start, np.zeros(3), np.zeros_like(self.targets), stance, np.zeros((0, 3)), 0.0, why
+            )
+        return dataclasses.replace(self._rest(*last), failure=why)
+
+    def _heights(self, found: _Trial) -> np.ndarray:
+        """Every foot's centre's height above the ground."""
+        return (found.state.feet @ found.rotation.T + found.position)[:, 2]
+
+    def _lowest_lifted(self, found: _Trial, stance: np.ndarray) -> list[int]:
+        """The lifted feet (within TOUCH of each other) nearest the ground."""
+        lifted = np.setdiff1d(np.arange(len(self.targets)), stance)
+        if not len(lifted):
+            return []
+        heights = self._heights(found)[lifted]
+        return [int(k) for k in lifted[heights <= heights.min() + TOUCH]]
+
+    def _changes(self, found: _Trial, stance: np.ndarray) -> tuple[list[int], list[int]]:
+        """(lifted feet below the ground, stance feet pulled, the most pulled first) of a balance."""
+        heights = self._heights(found)
+        lifted = np.setdiff1d(np.arange(len(self.targets)), stance) if self.lands else []
+        upward = (found.forces @ found.rotation.T)[:, 2]
+        return (
+            [int(k) for k in lifted if heights[k] < self.radius - TOUCH],
+            [int(stance[k]) for k in np.argsort(upward) if upward[k] <= 0],
+        )
+
+    def _rest(self, found: _Trial, stance: np.ndarray, share: float) -> _Rest:
+        rotation, state = found.rotation, found.state
+        # a stance leg's joints sag to their torque; a lifted one's hold its own links' weight
+        held = -self.legs.gravity_torques(state, rotation.T @ [0.0, 0.0, -GRAVITY * share])
+        on_ground = np.isin(np.arange(len(self.targets)), stance)[:, None]
+        torques = np.where(on_ground, self.kp * (self.targets - state.angles), held)
+        return _Rest(rotation, found.position, torques, stance, found.forces @ rotation.T, share)
+
+    def _imbalance(
+        self, x: np.ndarray, feet: np.ndarray, stance: np.ndarray, share: float
+    ) -> tuple[np.ndarray, _Trial]:
+        legs = self.legs
+        rotation, position = self.start @ _rotation(x[3:]), np.array([0.0, 0.0, self.lift]) + x[:3]
+        state = legs.reach(self.angles, (feet - position) @ rotation, stance)
+        self.angles = state.angles
+        gravity = rotation.T @ [0.0, 0.0, -GRAVITY * share]
+        torques = self.kp * (self.targets - state.angles) + legs.gravity_torques(state, gravity)
+        # each stance leg: motor and weight torques plus the ground's (rows . force) sum to zero
+        forces = -np.linalg.solve(state.jacobians()[stance], torques[stance][..., None])[..., 0]
+        force = forces.sum(axis=0) + legs.total_mass * gravity
+        moment = _cross(state.feet[stance], forces).sum(axis=0) + _cross(
+            legs.centre_of_mass(state), legs.total_mass * gravity
+        )
+        return np.concatenate([force, moment / MOMENT_ARM]), _Trial(x, rotation, position, state, forces)
+
+    def _differences(
+        self, x: np.ndarray, residual: np.ndarray, feet: np.ndarray, stance: np.ndarray, share: float
+    ) -> np.ndarray:
+        """(6, 6) the imbalance's Jacobian by forward differences."""
+        angles, jacobian = self.angles, np.empty((6, 6))
+        for k in range(6):
+            self.angles = angles
+            jacobian[:, k] = (
+                self._imbalance(x + FINITE_STEP * np.eye(6)[k], feet, stance, share)[0] - residual
+            ) / FINITE_STEP
+        self.angles = angles
+        return jacobian
+
+    def _solve(
+        self, feet: np.ndarray, stance: np.ndarray, share: float, x: np.ndarray
+    ) -> tuple[_Trial | None, bool]:
+        """(the pose, whether it balances) carrying `share` of the weight, from chassis motion
+        `x`: the balance, else the last pose tried (None where the legs could not reach their feet)."""
+        tolerance = TOLERANCE * self.legs.total_mass * GRAVITY
+        try:
+            residual, found = self._imbalance(x, feet, stance, share)
+            last = found
+            jacobian, exact = _stiffness(self.legs, self.kp, found, stance, share), False
+            for _ in range(MAX_ITERATIONS):
+                if np.abs(residual).max() < tolerance:
+                    return found, True
+                step = -np.linalg.solve(jacobian, residual)
+                trial, trial_found = self._imbalance(x + step, feet, stance, share)
+                last = trial_found
+                if np.linalg.norm(trial) >= np.linalg.norm(residual) and not exact:
+                    # the estimate has gone stale: differences, then halve the step until it shrinks
+                    jacobian, exact = self._differences(x, residual, feet, stance, share), True
+                    step = -np.linalg.solve(jacobian, residual)
+                    trial, trial_found = self._imbalance(x + step, feet, stance, share)
+                for _ in range(6):  # halve the step until the imbalance shrinks
+                    if np.linalg.norm(trial) < np.linalg.norm(residual):
+                        break
+                    step = 0.5 * step
+                    trial, trial_found = self._imbalance(x + step, feet, stance, share)
+                    last = trial_found
+                else:
+                    return last, False
+                jacobian += np.outer(trial - residual - jacobian @ step, step) / (step @ step)  # Broyden
+                x, residual, found, exact = x + step, trial, trial_found, False
+        except np.linalg.LinAlgError:
+            return None, False
+        return found, False
 
 
 def check_support(design: Design, robot: str, min_clearance: float) -> SupportCheck:
-    """Standing on all legs and on the gait's first group, quasi-statically (module docstring)."""
+    """Standing on all legs and on the gait's first group, in equilibrium (module docstring)."""
     model = RobotModel(design, robot)
     actuators = Actuators.of(model)
-    half_height = 0.5 * model.chassis_size[2]
-    worst, clearance, why = 0.0, np.inf, ""
-    phases = [("standing on all legs", tuple(range(len(model.limbs))))]
+    legs = _Legs(model)
+    phases = [("standing on all legs", tuple(range(len(model.limbs))), model.stand_pose)]
     if model.description.gait is not None:  # the support a gait needs at every step: its first group
-        group = Gait(model.description).groups[0]
-        phases.append((f"standing on {', '.join(model.limbs[k].name for k in group)}", group))
-    for phase, legs in phases:
-        loads, height, tips = _support_loads(model, actuators, legs)
+        gait = Gait(model.description)
+        group = gait.groups[0]
+        lifted = model.action_to_positions(gait.hold_action()[None])[0]
+        phases.append((f"standing on {', '.join(model.limbs[k].name for k in group)}", group, lifted))
+    worst, clearance, why = 0.0, np.inf, ""
+    for phase, group, pose in phases:  # the first that fails says why
+        rest = _rest(model, legs, actuators, pose[legs.index], group)
+        loads = np.zeros(model.n_joints)
+        loads[legs.index] = np.abs(rest.torques) / actuators.effort_limit[legs.index]
         worst = max(worst, float(loads.max()))
-        clearance = min(clearance, height - half_height)
-        if why:
-            continue
-        if tips:
-            why = f"{phase}, {tips}"
-        elif loads.max() > 1.0:
+        base = np.concatenate([rest.position, matrices_to_quats(rest.rotation[None])[0]])
+        clearance = min(clearance, float(model.root_clearance(base[None])[0]) if rest.share > 0 else 0.0)
+        sliding = np.hypot(rest.forces[:, 0], rest.forces[:, 1]) / np.maximum(rest.forces[:, 2], 1e-9)
+        if loads.max() > 1.0:
             joint = model.joint_names[int(loads.argmax())]
-            why = f"{joint} needs {loads.max():.0%} of its torque limit {phase}"
-        elif height - half_height < min_clearance:
+            carried = "" if rest.share == 1.0 else f" under {rest.share:.0%} of the body's weight"
+            why = f"{joint} needs {loads.max():.0%} of its torque limit {phase}{carried}"
+        elif rest.failure == "tips":
+            why = f"{phase}, the body tips over: its centre of mass lies outside its feet"
+        elif rest.failure == "gives way":
+            worst = max(worst, 1.0)  # no torque within the limit holds it: the legs fold
+            why = f"{phase}, the legs give way under more than {rest.share:.0%} of the body's weight"
+        elif sliding.max() > FRICTION:
+            leg = model.limbs[int(rest.stance[sliding.argmax()])].name
+            why = f"{leg}'s foot needs a friction of {sliding.max():.2f} {phase} (counted on: {FRICTION})"
+        elif clearance < min_clearance:
             why = (
-                f"the chassis sags to {max(height - half_height, 0.0) * 1000:.0f} mm above the ground "
+                f"the chassis sags to {max(clearance, 0.0) * 1000:.0f} mm above the ground "
                 f"{phase} (proposal.min_clearance = {min_clearance * 1000:.0f} mm)"
             )
+        if why:
+            break
     return SupportCheck(not why, round(1.0 - worst, 4), round(float(clearance), 4), why)
 
 
