@@ -36,6 +36,7 @@ import numpy as np
 from coadapt_lab.robots.actuators import Actuators
 from coadapt_lab.robots.designs import Design
 from coadapt_lab.robots.gaits import Gait
+from coadapt_lab.robots.leg_statics import Legs, LegState, cross
 from coadapt_lab.robots.model import RobotModel
 from coadapt_lab.robots.rotations import matrices_to_quats
 
@@ -53,23 +54,11 @@ LOAD_STEPS = (0.25, 0.5, 0.75, 1.0)  # shares of the weight put on in turn where
 class SupportCheck:
     stands: bool
     torque_margin: float  # 1 - the highest share of its limit a joint needs (<= 0: cannot hold)
-    clearance_m: float  # gap under the chassis, holding the tripod in the sagged pose
+    clearance_m: float  # least gap under the sagged chassis over the supports checked
     reason: str  # why it fails ("" when it stands)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (np.cross's axis handling costs more than the product here)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
-def _apply(rotations: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) @ (..., 3) vector by vector."""
-    return (rotations @ vectors[..., None])[..., 0]
 
 
 def _rotation(vector: np.ndarray) -> np.ndarray:
@@ -83,84 +72,6 @@ def _rotation(vector: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class _LegState:
-    """Where the legs' joints, axes, link centres of mass and feet are, in the chassis frame."""
-
-    angles: np.ndarray  # (legs, joints)
-    origins: np.ndarray  # (legs, joints, 3)
-    axes: np.ndarray  # (legs, joints, 3)
-    centres: np.ndarray  # (legs, joints, 3): the centre of mass of the link each joint turns
-    feet: np.ndarray  # (legs, 3)
-
-    def jacobians(self) -> np.ndarray:
-        """(legs, joints, 3): row j is joint j's torque per newton of force on the foot."""
-        return _cross(self.axes, self.feet[:, None, :] - self.origins)
-
-
-class _Legs:
-    """Every limb as a serial chain from the chassis, all limbs at once (numpy over limbs)."""
-
-    def __init__(self, model: RobotModel):
-        self.index = np.array([model.limb_joints(k) for k in range(len(model.limbs))])
-        self.offsets = model.joint_offsets[self.index]  # (legs, joints, 4, 4)
-        self.skews = model.joint_axis_skews[self.index]
-        self.skews_squared = self.skews @ self.skews
-        self.axes = np.array([joint.axis for joint in model.joints])[self.index][..., None]
-        links = [[model.link(model.joints[j].child).inertial for j in row] for row in self.index]
-        self.masses = np.array([[link.mass for link in row] for row in links])
-        # each link's centre of mass, homogeneous, as a column: (legs, joints, 4, 1)
-        self.centres = np.array([[[*link.com, 1.0] for link in row] for row in links])[..., None]
-        feet = [model.contact_points[f"{limb.name}/foot"][1] for limb in model.limbs]
-        self.feet = np.array([[*foot, 1.0] for foot in feet])[..., None]
-        root = model.link(model.description.root).inertial
-        self.root_mass, self.root_centre = root.mass, np.asarray(root.com)
-        self.total_mass = self.root_mass + float(self.masses.sum())
-        # the mass a joint turns (its link's and every link beyond it)
-        self.masses_beyond = np.cumsum(self.masses[:, ::-1], axis=1)[:, ::-1]
-
-    def state(self, angles: np.ndarray) -> _LegState:
-        turn = angles[..., None, None]
-        local = self.offsets.copy()
-        local[..., :3, :3] = local[..., :3, :3] @ (
-            np.eye(3) + np.sin(turn) * self.skews + (1 - np.cos(turn)) * self.skews_squared
-        )
-        frames = local.copy()  # each joint's child frame in the chassis frame
-        for j in range(1, angles.shape[1]):
-            frames[:, j] = frames[:, j - 1] @ local[:, j]
-        return _LegState(
-            angles,
-            frames[..., :3, 3],
-            (frames[..., :3, :3] @ self.axes)[..., 0],
-            (frames @ self.centres)[..., :3, 0],
-            (frames[:, -1] @ self.feet)[:, :3, 0],
-        )
-
-    def reach(self, angles: np.ndarray, targets: np.ndarray, stance: np.ndarray) -> _LegState:
-        """The legs with the stance legs' feet moved to `targets` (chassis frame) by Newton on
-        each leg's angles, from `angles`. Raises LinAlgError where a leg cannot (straight)."""
-        angles = angles.copy()
-        for _ in range(20):
-            state = self.state(angles)
-            error = targets - state.feet[stance]
-            if np.abs(error).max() < 1e-9:
-                return state
-            rows = state.jacobians()[stance]  # foot motion per joint: the transpose of the torque rows
-            angles[stance] += np.linalg.solve(np.swapaxes(rows, 1, 2), error[..., None])[..., 0]
-        raise np.linalg.LinAlgError("the leg does not reach its foot")
-
-    def gravity_torques(self, state: _LegState, gravity: np.ndarray) -> np.ndarray:
-        """(legs, joints) each joint's torque from the weight of the links it turns: about joint
-        j, (sum over links beyond it of m c - their mass times o_j) x g, along its axis."""
-        moments = np.cumsum((self.masses[..., None] * state.centres)[:, ::-1], axis=1)[:, ::-1]
-        levers = moments - self.masses_beyond[..., None] * state.origins
-        return (state.axes * _cross(levers, np.broadcast_to(gravity, levers.shape))).sum(axis=-1)
-
-    def centre_of_mass(self, state: _LegState) -> np.ndarray:
-        moment = self.root_mass * self.root_centre + (self.masses[..., None] * state.centres).sum(axis=(0, 1))
-        return moment / self.total_mass
-
-
-@dataclass(frozen=True)
 class _Trial:
     """One chassis pose tried by the solve: its motion `x` from the set-down pose (position in
     the world, turn in its own axes), that pose, the legs there and the stance feet's ground
@@ -169,7 +80,7 @@ class _Trial:
     x: np.ndarray
     rotation: np.ndarray
     position: np.ndarray
-    state: _LegState
+    state: LegState
     forces: np.ndarray
 
 
@@ -191,10 +102,12 @@ class _Rest:
 def _set_down(feet: np.ndarray, centre: np.ndarray, legs: tuple[int, ...]) -> tuple[np.ndarray, ...] | None:
     """(stance feet, chassis rotation) of the stiff body resting on `legs`' feet (chassis frame):
     the face of their hull with every other foot on or above it and the centre of mass over it,
-    the least tilted such face; None if there is none (it tips)."""
+    the least tilted such face; None if there is none (it tips: fewer than three feet too)."""
+    if len(legs) < 3:
+        return None
     trios = np.array(list(itertools.combinations(legs, 3)))
     a, b, c = (feet[trios[:, k]] for k in range(3))
-    normals = _cross(b - a, c - a)
+    normals = cross(b - a, c - a)
     sizes = np.linalg.norm(normals, axis=1)
     normals = normals / np.maximum(sizes, 1e-12)[:, None] * np.where(normals[:, 2] < 0, -1.0, 1.0)[:, None]
     heights = np.einsum("tlk,tk->tl", feet[list(legs)][None] - a[:, None], normals)  # above each face
@@ -212,14 +125,14 @@ def _set_down(feet: np.ndarray, centre: np.ndarray, legs: tuple[int, ...]) -> tu
         return None
     face = int(np.where(rests, normals[:, 2], -np.inf).argmax())
     stance = np.array(legs)[heights[face] <= TOUCH]
-    turn = _cross(normals[face], np.array([0.0, 0.0, 1.0]))  # the chassis turned so that the face is level
+    turn = cross(normals[face], np.array([0.0, 0.0, 1.0]))  # the chassis turned so that the face is level
     sine = float(np.linalg.norm(turn))
     rotation = _rotation(turn / sine * np.arcsin(min(sine, 1.0))) if sine > 1e-12 else np.eye(3)
     return stance, rotation
 
 
 def _rest(
-    model: RobotModel, legs: _Legs, actuators: Actuators, targets: np.ndarray, group: tuple[int, ...]
+    model: RobotModel, legs: Legs, actuators: Actuators, targets: np.ndarray, group: tuple[int, ...]
 ) -> _Rest:
     """The equilibrium of the body set down on `group`'s feet with its joints aiming at `targets`
     ((legs, joints)), its weight on (module docstring)."""
@@ -244,7 +157,7 @@ def _skews(vectors: np.ndarray) -> np.ndarray:
     return np.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=-1).reshape(vectors.shape + (3,))
 
 
-def _stiffness(legs: _Legs, kp: np.ndarray, found: _Trial, stance: np.ndarray, share: float) -> np.ndarray:
+def _stiffness(legs: Legs, kp: np.ndarray, found: _Trial, stance: np.ndarray, share: float) -> np.ndarray:
     """(6, 6) how the imbalance changes with the chassis's position (world) and turn (its own
     axes), to first order: each pinned foot moves against the chassis by -R^T dt + p x dw, and
     its leg pushes back with its joints' stiffness through its Jacobian; the weight turns with
@@ -273,7 +186,7 @@ class _Balance:
 
     def __init__(
         self,
-        legs: _Legs,
+        legs: Legs,
         kp: np.ndarray,
         targets: np.ndarray,
         start: np.ndarray,
@@ -330,7 +243,7 @@ class _Balance:
             x, last = found.x, (found, stance, share)
         return self._rest(found, stance, 1.0)
 
-    def _set_down_again(self, state: _LegState) -> tuple[np.ndarray, np.ndarray] | None:
+    def _set_down_again(self, state: LegState) -> tuple[np.ndarray, np.ndarray] | None:
         """(stance, every foot's pinned place) of the body set down afresh in its sagged shape."""
         placed = _set_down(state.feet, self.legs.centre_of_mass(state), tuple(range(len(self.targets))))
         if placed is None:
@@ -389,7 +302,7 @@ class _Balance:
         # each stance leg: motor and weight torques plus the ground's (rows . force) sum to zero
         forces = -np.linalg.solve(state.jacobians()[stance], torques[stance][..., None])[..., 0]
         force = forces.sum(axis=0) + legs.total_mass * gravity
-        moment = _cross(state.feet[stance], forces).sum(axis=0) + _cross(
+        moment = cross(state.feet[stance], forces).sum(axis=0) + cross(
             legs.centre_of_mass(state), legs.total_mass * gravity
         )
         return np.concatenate([force, moment / MOMENT_ARM]), _Trial(x, rotation, position, state, forces)
@@ -447,7 +360,7 @@ def check_support(design: Design, robot: str, min_clearance: float) -> SupportCh
     """Standing on all legs and on the gait's first group, in equilibrium (module docstring)."""
     model = RobotModel(design, robot)
     actuators = Actuators.of(model)
-    legs = _Legs(model)
+    legs = Legs(model)
     phases = [("standing on all legs", tuple(range(len(model.limbs))), model.stand_pose)]
     if model.description.gait is not None:  # the support a gait needs at every step: its first group
         gait = Gait(model.description)
