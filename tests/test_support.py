@@ -56,19 +56,55 @@ def test_a_foot_that_needs_more_friction_than_counted_on_is_refused(space, monke
     assert not check.stands and "friction" in check.reason and "(counted on: 0.05)" in check.reason
 
 
+# its longest (middle) legs and the rear ones take it first, its centre of mass just over them
+ROCKS_FORWARD = {
+    "front_upper": 0.5, "front_lower": 0.37, "middle_upper": 0.345, "middle_lower": 0.477,
+    "rear_upper": 0.464, "rear_lower": 0.437, "front_base_offset": 0.192,
+    "middle_base_offset": 0.185, "rear_base_offset": 0.15,
+}  # fmt: skip
+TILTED_BACK = {
+    "front_upper": 0.484, "front_lower": 0.43, "middle_upper": 0.408, "middle_lower": 0.404,
+    "rear_upper": 0.357, "rear_lower": 0.312, "front_base_offset": 0.038,
+    "middle_base_offset": 0.138, "rear_base_offset": 0.04,
+}  # fmt: skip
+
+
 def test_a_body_on_uneven_legs_rocks_onto_the_feet_that_carry_it(space):
-    """Its longest (middle) legs and the rear ones take it first with the centre of mass just
-    over them; under its weight it rocks forward onto the front feet and stands on all six (as
-    PyBullet's body does): the check must not call it tipped over."""
-    design = space.from_mapping(
-        {
-            "front_upper": 0.5, "front_lower": 0.37, "middle_upper": 0.345, "middle_lower": 0.477,
-            "rear_upper": 0.464, "rear_lower": 0.437, "front_base_offset": 0.192,
-            "middle_base_offset": 0.185, "rear_base_offset": 0.15,
-        }
-    )  # fmt: skip
-    check = check_support(design, "daisy", CLEARANCE)
+    """Under its weight it rocks forward onto the front feet and stands on all six (as PyBullet's
+    body does): the check must not call it tipped over."""
+    check = check_support(space.from_mapping(ROCKS_FORWARD), "daisy", CLEARANCE)
     assert "tips" not in check.reason and "standing on all legs" not in check.reason
+
+
+@pytest.mark.parametrize("name", ["stock", "rocks forward", "tilted back"])
+def test_standing_on_all_legs_the_chassis_settles_where_the_simulations_does(space, name):
+    """Height within 1 cm and pitch within 1.5 degrees of PyBullet's body after 3 s of the zero
+    action (measured: within 1-3 mm and 0.5 degrees; the set-down's pitch alone is 2-10 degrees
+    off on the uneven designs, and the level rest of the stock design 57 mm high)."""
+    from coadapt_lab.robots.actuators import Actuators
+    from coadapt_lab.robots.leg_statics import Legs
+    from coadapt_lab.robots.model import RobotModel
+    from coadapt_lab.robots.rotations import quat_to_matrix
+    from coadapt_lab.robots.support import _rest
+
+    design = {"stock": space.original(), "rocks forward": space.from_mapping(ROCKS_FORWARD)}.get(
+        name
+    ) or space.from_mapping(TILTED_BACK)
+    model = RobotModel(design, "daisy")
+    legs = Legs(model)
+    rest = _rest(model, legs, Actuators.of(model), model.stand_pose[legs.index], tuple(range(6)))
+    assert rest.failure == "" and len(rest.stance) == 6
+
+    sim = PyBulletSimAdapter()
+    sim.mount(design)
+    sim.reset(0)
+    for _ in range(60):
+        _, info = sim.step(np.zeros(18))
+    sim.close()
+    rotation = quat_to_matrix(info["base_pose"][3:7])
+    pitch = np.degrees(np.arctan2(-rest.rotation[2, 0], rest.rotation[2, 2]))
+    assert rest.position[2] == pytest.approx(info["base_pose"][2], abs=0.01)
+    assert pitch == pytest.approx(np.degrees(np.arctan2(-rotation[2, 0], rotation[2, 2])), abs=1.5)
 
 
 @pytest.mark.parametrize("value", [0.15, 0.2, 0.25])
