@@ -99,7 +99,9 @@ class _Rest:
     failure: str = ""  # "", "tips" or "gives way"
 
 
-def _set_down(feet: np.ndarray, centre: np.ndarray, legs: tuple[int, ...]) -> tuple[np.ndarray, ...] | None:
+def _set_down(
+    feet: np.ndarray, centre: np.ndarray, legs: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray] | None:
     """(stance feet, chassis rotation) of the stiff body resting on `legs`' feet (chassis frame):
     the face of their hull with every other foot on or above it and the centre of mass over it,
     the least tilted such face; None if there is none (it tips: fewer than three feet too)."""
