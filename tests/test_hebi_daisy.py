@@ -289,6 +289,27 @@ def test_the_stock_kits_signs_are_sent_by_default():
     assert adapter.spec.extra["joint_calibration"].endswith("hardware/daisy/hebi-kit-calibration.toml")
 
 
+def test_a_trial_sends_the_feed_forward_efforts_in_the_modules_signs_and_a_soft_start_none():
+    """The efforts the simulation adds to its position loops (robots/feedforward.py), from the
+    measured angles, each in its module's own sign; the soft start before the trial is positions
+    only."""
+    adapter = imitation()
+    try:
+        adapter.reset(0)
+        assert adapter.sent and adapter.sent_efforts == []  # the soft start
+        adapter.step(np.zeros(18))
+        sent = np.array(adapter._command.effort)
+    finally:
+        adapter.close()
+    expected = adapter._feedforward.efforts(adapter.model.stand_pose, np.array([0.0, 0.0, -9.81]))
+    np.testing.assert_allclose(adapter.sent_efforts[-1], expected, atol=0.05)
+    np.testing.assert_allclose(sent, adapter.calibration.sign * adapter.sent_efforts[-1], atol=1e-6)
+    names = adapter.model.joint_names
+    left, right = names.index("leg1/shoulder"), names.index("leg2/shoulder")
+    assert sent[left] == pytest.approx(-sent[right], rel=0.05)  # mirrored modules, mirrored efforts
+    assert abs(sent[left]) > 2.0  # N*m: the shoulder carries its share of the body
+
+
 def test_a_labs_calibration_turns_and_shifts_the_joints_it_names_over_the_kits(tmp_path, monkeypatch):
     path = tmp_path / "calibration.toml"
     path.write_text('["leg1/shoulder"]\nsign = 1\n\n["leg2/elbow"]\nzero = 0.1\n')

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from coadapt_lab.errors import ConfigError
+from coadapt_lab.resources import robot_description_path
 from coadapt_lab.robots.description import parse_description
 from coadapt_lab.robots.designs import DesignSpace
 from coadapt_lab.robots.model import RobotModel
@@ -145,6 +146,7 @@ def cited_line(tmp_path, message):
         ('root = "body"', 'root = "torso"', ["robot.root", "a link name"]),
         ("low = 0.1", "low = 0.4", ["design.low", "less than high"]),
         ('root = "body"', 'inertials = "mujoco"\nroot = "body"', ["robot.inertials", "mjcf-loader"]),
+        ('root = "body"', 'feedforward = "gravity"\nroot = "body"', ["robot.feedforward", "stance-weight"]),
         (
             'root = "body"',
             'inertials = "mjcf-loader"\nroot = "body"',
@@ -285,3 +287,15 @@ def test_a_torque_actuator_needs_no_controller_and_a_robot_takes_one_control(tmp
     )
     with pytest.raises(ConfigError, match="mix controls"):
         parsed(tmp_path, text + position_joint)
+
+
+def test_the_feed_forward_is_refused_on_a_robot_without_position_controlled_feet(tmp_path):
+    """HEBI's stance feed-forward shares a body's weight over its feet through position loops:
+    on the torque-driven Half-Cheetah it names the key and what it needs, in one line."""
+    text = robot_description_path("half-cheetah").read_text()
+    path = tmp_path / "robot.toml"
+    path.write_text(text.replace("[robot]\n", '[robot]\nfeedforward = "stance-weight"\n', 1))
+    with pytest.raises(ConfigError) as caught:
+        parse_description("half-cheetah", path)
+    message = str(caught.value)
+    assert "\n" not in message and "robot.feedforward" in message and "feet" in message

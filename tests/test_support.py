@@ -39,21 +39,13 @@ def test_all_segments_at_half_a_metre_cannot_carry_a_tripod(space):
 
 def test_long_upper_segments_on_short_lower_ones_sag_the_chassis_below_the_clearance(space):
     design = space.from_mapping(
-        {n: 0.3 if n.endswith("upper") else 0.15 for n in space.names if n.endswith(("upper", "lower"))},
+        {n: 0.4 if n.endswith("upper") else 0.12 for n in space.names if n.endswith(("upper", "lower"))},
         base=space.original(),
     )
     check = check_support(design, "daisy", CLEARANCE)
     assert not check.stands and "sags" in check.reason and "min_clearance" in check.reason
     assert 0.0 < check.clearance_m < CLEARANCE
     assert check_support(design, "daisy", 0.0).reason != check.reason
-
-
-def test_a_foot_that_needs_more_friction_than_counted_on_is_refused(space, monkeypatch):
-    import coadapt_lab.robots.support as support
-
-    monkeypatch.setattr(support, "FRICTION", 0.05)
-    check = check_support(space.original(), "daisy", CLEARANCE)
-    assert not check.stands and "friction" in check.reason and "(counted on: 0.05)" in check.reason
 
 
 # its longest (middle) legs and the rear ones take it first, its centre of mass just over them
@@ -69,6 +61,18 @@ TILTED_BACK = {
 }  # fmt: skip
 
 
+def test_a_foot_that_needs_more_friction_than_counted_on_is_refused(space, monkeypatch):
+    """Standing on uneven legs its rear feet push out at 0.06 of their load (the feed-forward
+    carries the weight straight down, the loops' sag the rest): with less friction counted on,
+    it would slide."""
+    import coadapt_lab.robots.support as support
+
+    monkeypatch.setattr(support, "FRICTION", 0.05)
+    check = check_support(space.from_mapping(ROCKS_FORWARD), "daisy", CLEARANCE)
+    assert not check.stands and "friction" in check.reason and "(counted on: 0.05)" in check.reason
+    assert "standing on all legs" in check.reason
+
+
 def test_a_body_on_uneven_legs_rocks_onto_the_feet_that_carry_it(space):
     """Under its weight it rocks forward onto the front feet and stands on all six (as PyBullet's
     body does): the check must not call it tipped over."""
@@ -79,8 +83,8 @@ def test_a_body_on_uneven_legs_rocks_onto_the_feet_that_carry_it(space):
 @pytest.mark.parametrize("name", ["stock", "rocks forward", "tilted back"])
 def test_standing_on_all_legs_the_chassis_settles_where_the_simulations_does(space, name):
     """Height within 1 cm and pitch within 1.5 degrees of PyBullet's body after 3 s of the zero
-    action (measured: within 1-3 mm and 0.5 degrees; the set-down's pitch alone is 2-10 degrees
-    off on the uneven designs, and the level rest of the stock design 57 mm high)."""
+    action (measured: within 2-6 mm and 0.8 degrees; the set-down's pitch alone is 2-10 degrees
+    off on the uneven designs)."""
     from coadapt_lab.robots.actuators import Actuators
     from coadapt_lab.robots.leg_statics import Legs
     from coadapt_lab.robots.model import RobotModel
@@ -109,10 +113,11 @@ def test_standing_on_all_legs_the_chassis_settles_where_the_simulations_does(spa
 
 @pytest.mark.parametrize("value", [0.15, 0.2, 0.25])
 def test_the_equilibrium_loads_agree_with_the_simulation_holding_a_tripod(space, value):
-    """Within 0.04 of a joint's limit where PyBullet's body comes to rest on the tripod (a fixed
-    number of sag iterations said 0.38 at 0.15 m, 0.65 at 0.25 m where PyBullet settles at 0.33
-    and 0.57). The stock design's does not: lifted at once, its body overshoots the static
-    sag, the lifted feet come down and the front elbow saturates after a second."""
+    """Within 0.04 of a joint's limit where PyBullet's body holds the tripod on three feet
+    (measured: 0.40 against 0.38 at 0.15 m, 0.54 / 0.53 at 0.20 m, 0.67 / 0.65 at 0.25 m; the
+    sag iterations the check once was said 0.38, 0.51 and 0.65 without the feed-forward, where
+    PyBullet said 0.33, 0.45 and 0.57). Longer legs, lifted at once, come down onto a lifted
+    foot in PyBullet and share the load the check puts on three."""
     design = lengths(space, value)
     predicted = 1 - check_support(design, "daisy", CLEARANCE).torque_margin
     sim = PyBulletSimAdapter()

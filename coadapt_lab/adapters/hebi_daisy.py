@@ -3,7 +3,9 @@
 body pose from a pose source (adapters/pose_sources.py).
 
 Actions map to joint targets through the same robot model as the simulation (the design's
-limits and stand pose), observations are built by the same code (observation.py). Safety: a slow soft
+limits and stand pose), sent with the same feed-forward efforts the simulation adds
+(robots/feedforward.py: HEBI's own controller's), and observations are built by the same code
+(observation.py). Safety: a slow soft
 start to the stand pose before each trial that stops on a joint it cannot move (an effort near
 the module's limit, or the joint left behind its command), naming it; targets clipped to the joint limits and moved no
 faster than each joint's top speed; the modules' efforts limited to the actuators' outputs;
@@ -34,8 +36,10 @@ from coadapt_lab.errors import AdapterError
 from coadapt_lab.project.config import SimConfig
 from coadapt_lab.resources import robot_description_path
 from coadapt_lab.robots.designs import Design, DesignSpace
+from coadapt_lab.robots.feedforward import GRAVITY, StanceFeedForward
 from coadapt_lab.robots.model import RobotModel
 from coadapt_lab.robots.observation import build_observation, euler_from_quaternion
+from coadapt_lab.robots.rotations import quat_to_matrix
 
 FAMILY = "Daisy"
 # beside robot.toml: how HEBI's stock kit mounts its modules (joint_calibration.py)
@@ -147,6 +151,9 @@ class HebiDaisyAdapter:
         self._previous_pose: np.ndarray | None = None
         self._start_yaw = 0.0
         self.sent: list[np.ndarray] = []  # every position command of the last trial (the tests read it)
+        self.sent_efforts: list[np.ndarray] = []  # and the feed-forward efforts sent with it in the trial
+        self._feedforward = self._feedforward_of(self.model)
+        self._positions = self.model.stand_pose.copy()  # the latest measured angles
 
     # discovery -----------------------------------------------------------------------------
     def _imitation_group(self) -> Any:
@@ -208,8 +215,21 @@ class HebiDaisyAdapter:
 
     # the trial loop ------------------------------------------------------------------------
     def mount(self, design: Design) -> None:
-        """The design on the robot (as built): its joint limits and stand pose."""
+        """The design on the robot (as built): its joint limits, stand pose and statics."""
         self.model = RobotModel(design, self.model.robot)
+        self._feedforward = self._feedforward_of(self.model)
+
+    @staticmethod
+    def _feedforward_of(model: RobotModel) -> StanceFeedForward | None:
+        return StanceFeedForward(model) if model.description.feedforward == "stance-weight" else None
+
+    def _feedforward_efforts(self, pose: np.ndarray | None) -> np.ndarray | None:
+        """The description's feed-forward efforts for the next control period, from the latest
+        measured angles and the pose's tilt (level where it has none), as the simulation sends them."""
+        if self._feedforward is None:
+            return None
+        rotation = quat_to_matrix(pose[3:7]) if pose is not None else np.eye(3)
+        return self._feedforward.efforts(np.nan_to_num(self._positions), rotation.T @ [0.0, 0.0, -GRAVITY])
 
     def first_commands(self) -> list[dict[str, Any]]:
         """Where the soft start before a trial takes each joint: the mounted design's stand pose,
@@ -245,7 +265,7 @@ class HebiDaisyAdapter:
         return self._observe(*reading, pose)
 
     def _soft_start(self) -> None:
-        self.sent = []
+        self.sent, self.sent_efforts = [], []
         self.move_to(self.model.stand_pose, "soft start", self.soft_start_s)
 
     def measured(self) -> tuple[np.ndarray, np.ndarray]:
@@ -323,8 +343,9 @@ class HebiDaisyAdapter:
         self._deadline = max(self._deadline + 1.0 / self.spec.control_hz, time.monotonic())
         stop = None
         reading = None
+        efforts = self._feedforward_efforts(self._previous_pose)
         while reading is None or time.monotonic() < self._deadline:  # the period at feedback rate
-            self._send(self._targets)
+            self._send(self._targets, efforts)
             reading = self._read()
             if reading[0] is None:
                 stop = f"no feedback from the modules for {FEEDBACK_TIMEOUT_MS} ms (a module dropped out)"
@@ -392,11 +413,15 @@ class HebiDaisyAdapter:
         }
 
     # I/O -----------------------------------------------------------------------------------
-    def _send(self, positions: np.ndarray) -> None:
-        """Targets in the description's joint frame, sent in each module's own."""
+    def _send(self, positions: np.ndarray, efforts: np.ndarray | None = None) -> None:
+        """Targets (and feed-forward efforts, none outside a trial: the soft start and a jog are
+        positions only) in the description's joint frame, sent in each module's own."""
         self._command.position = self.calibration.to_modules(positions)
+        self._command.effort = None if efforts is None else self.calibration.efforts_to_modules(efforts)
         self.group.send_command(self._command)
         self.sent.append(positions.copy())
+        if efforts is not None:
+            self.sent_efforts.append(efforts.copy())
 
     def _read(self) -> tuple[Any, Any, Any]:
         feedback = self.group.get_next_feedback(timeout_ms=FEEDBACK_TIMEOUT_MS, reuse_fbk=self._feedback)
@@ -406,6 +431,7 @@ class HebiDaisyAdapter:
             np.array(feedback.position), np.array(feedback.velocity), np.array(feedback.effort)
         )
         self._orientations = np.array(feedback.orientation)
+        self._positions = positions
         self.pose_source.feed(np.nan_to_num(positions), efforts, self._orientations)
         return positions, velocities, efforts
 

@@ -87,6 +87,9 @@ class JointCalibration:
     def to_modules(self, positions: np.ndarray) -> np.ndarray:
         return self.sign * positions + self.zero
 
+    def efforts_to_modules(self, efforts: np.ndarray) -> np.ndarray:
+        return self.sign * efforts
+
     def from_modules(
         self, positions: np.ndarray, velocities: np.ndarray, efforts: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

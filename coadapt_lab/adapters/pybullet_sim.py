@@ -30,8 +30,10 @@ from coadapt_lab.project.config import SimConfig
 from coadapt_lab.robots.actuators import Actuators
 from coadapt_lab.robots.description import robot_description
 from coadapt_lab.robots.designs import Design, DesignSpace
+from coadapt_lab.robots.feedforward import StanceFeedForward
 from coadapt_lab.robots.model import RobotModel
 from coadapt_lab.robots.observation import build_observation, euler_from_quaternion
+from coadapt_lab.robots.rotations import quat_to_matrix
 from coadapt_lab.robots.urdf import PLANAR_JOINTS, urdf_path
 
 
@@ -93,6 +95,9 @@ class PyBulletSimAdapter:
         self.model = RobotModel(design, self.robot)
         self.actuators = Actuators.of(self.model)
         self._torque_control = self.model.description.control == "torque"
+        self._feedforward = (
+            StanceFeedForward(self.model) if self.model.description.feedforward == "stance-weight" else None
+        )
         if self._client is None:
             with silenced():  # PyBullet's C code prints to stdout, which is for data
                 self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
@@ -257,8 +262,9 @@ class PyBulletSimAdapter:
         follow = self.actuators.follow
         ramp = self.config.rate_limit_targets
         targets, states = self._targets, self._joint_states  # the states the last observation read
+        extra = self._feedforward_efforts(states)
         for _ in range(self.n_substeps):
-            targets, self._torques = follow(targets if ramp else commanded, commanded, states, dt)
+            targets, self._torques = follow(targets if ramp else commanded, commanded, states, dt, extra)
             calls.apply_torques(body, joints, pybullet.TORQUE_CONTROL, forces=self._torques)
             calls.step()
             states = calls.joint_states(body, joints)
@@ -266,6 +272,15 @@ class PyBulletSimAdapter:
         observation, info = self._observe()
         info["n_clipped"] = n_clipped
         return observation, info
+
+    def _feedforward_efforts(self, states: Any) -> list[float] | None:
+        """The description's feed-forward efforts for this control step, from the joints' states
+        and the chassis's tilt at its start (held over its physics steps, as a command is)."""
+        if self._feedforward is None:
+            return None
+        orientation = self._calls.base_pose(self._body)[1]
+        gravity = quat_to_matrix(np.asarray(orientation)).T @ [0.0, 0.0, -GRAVITY]
+        return self._feedforward.efforts(np.array([state[0] for state in states]), gravity).tolist()
 
     def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
         """The observations (joint positions, velocities, then the base values the description

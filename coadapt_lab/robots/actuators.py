@@ -107,19 +107,23 @@ class Actuators:
         commanded: Iterable[float],
         joint_states: Iterable[Sequence[float]],
         dt: float,
+        feedforward: Sequence[float] | None = None,
     ) -> tuple[list[float], list[float]]:
         """One physics step of the controllers: each joint's target moved from `targets` towards
         `commanded` by at most `dt` seconds at its top speed, and the torque (N*m) each
         controller applies for that target at the joint's state (position in rad, speed in rad/s,
-        anything after: PyBullet's getJointStates). Targets equal to the commands do not move."""
+        anything after: PyBullet's getJointStates), with `feedforward` efforts (N*m) added
+        before the output limit as a module adds a commanded effort. Targets equal to the
+        commands do not move."""
         moved, torques = [], []
-        for (kp, damping, limit, peak, top), now, wanted, state in zip(
-            self._per_joint, targets, commanded, joint_states
+        extras = feedforward if feedforward is not None else (0.0,) * len(self._per_joint)
+        for (kp, damping, limit, peak, top), now, wanted, state, extra in zip(
+            self._per_joint, targets, commanded, joint_states, extras
         ):
             change, reach = wanted - now, top * dt
             target = now + (reach if change > reach else -reach if change < -reach else change)
             position, velocity = state[0], state[1]
-            torque = kp * (target - position) - damping * velocity
+            torque = kp * (target - position) - damping * velocity + extra
             torque = limit if torque > limit else -limit if torque < -limit else torque
             if velocity:
                 # most torque along the motion: the torque-speed line, negative (braking) past top speed

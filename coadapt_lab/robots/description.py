@@ -44,6 +44,9 @@ BASES = ("floating", "planar")
 # how a link's mass is spread: "solid", each part's own; "mjcf-loader", as PyBullet's MJCF loader
 # spreads the paper's bodies (model.py, mjcf_loader_inertial)
 INERTIALS = ("solid", "mjcf-loader")  # planar: the root moves in the x-z plane only (x, z and pitch)
+# what a position-controlled robot adds to its joints' position loops (robots/feedforward.py):
+# nothing, or HEBI's Daisy controller's efforts (its legs' weight and their feet's share of the body's)
+FEEDFORWARDS = ("none", "stance-weight")
 UNITS = ("m", "rad", "×")  # × : a factor of a nominal length (the paper's planar tasks)
 
 
@@ -166,6 +169,7 @@ class RobotDescription:
     root: str  # the base link
     base: str  # floating | planar
     inertials: str  # solid | mjcf-loader (INERTIALS)
+    feedforward: str  # none | stance-weight (FEEDFORWARDS)
     path: Path
     actuators: dict[str, Actuator]
     links: tuple[LinkSpec, ...]
@@ -410,6 +414,9 @@ class _Parser:
         inertials = head.get("inertials", "solid")
         if inertials not in INERTIALS:
             raise head.fail("inertials", " or ".join(INERTIALS))
+        feedforward = head.get("feedforward", "none")
+        if feedforward not in FEEDFORWARDS:
+            raise head.fail("feedforward", " or ".join(FEEDFORWARDS))
         description = RobotDescription(
             name=head.text_value("name"),
             description=str(head.get("description", "")),
@@ -418,6 +425,7 @@ class _Parser:
             root=head.text_value("root"),
             base=base,
             inertials=inertials,
+            feedforward=feedforward,
             path=self.path,
             actuators=self.actuators,
             links=tuple(links),
@@ -430,6 +438,8 @@ class _Parser:
             defaults=self._defaults(),
         )
         self._check_unique(description)
+        if feedforward != "none" and not (description.stands_on_feet and description.control == "position"):
+            raise head.fail("feedforward", '"none" on a robot without position-controlled legs and feet')
         self._check_tree(description)
         self._check_parameters(description)
         for reader in self.top.registry:

@@ -1,8 +1,9 @@
 """Every leg of a legged robot as a serial chain from its chassis, all legs at once: where the
 joints, axes, links' centres of mass and feet are at given angles, each foot's Jacobian, the
 torques the links' own weight puts on the joints, and the angles that put a foot at a point.
-The statics the support check (support.py) is built from; numpy over the legs, since it runs
-dozens of times a design."""
+The statics the support check (support.py) and the position loops' feed-forward
+(feedforward.py) are built from; numpy over the legs, since they run dozens of times a design
+or once a control step."""
 
 from __future__ import annotations
 

@@ -411,10 +411,18 @@ class RobotModel:
         x, y, z, w = (poses[:, 3:7] / np.linalg.norm(poses[:, 3:7], axis=1, keepdims=True)).T
         # the world z of each root-frame axis: the third row of the rotation matrix, (T, 3)
         up_rows = np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1)
-        lowest = np.full(len(poses), np.inf)
+        return self._root_lowest(up_rows, poses[:, 2])
+
+    def root_lowest(self, up: np.ndarray) -> float:
+        """The height along `up` (a unit vector in the root's frame) of the root's lowest colliding
+        point over its frame's origin (negative: below it); root_clearance with the origin at 0."""
+        return float(self._root_lowest(np.asarray(up, dtype=float)[None], np.zeros(1))[0])
+
+    def _root_lowest(self, up_rows: np.ndarray, heights: np.ndarray) -> np.ndarray:
+        lowest = np.full(len(heights), np.inf)
         for shape in self.link(self.description.root).shapes:
             if shape.collides:
-                lowest = np.minimum(lowest, _lowest_points(up_rows, poses[:, 2], shape))
+                lowest = np.minimum(lowest, _lowest_points(up_rows, heights, shape))
         return lowest
 
     def forward_kinematics(

@@ -6,8 +6,9 @@ gait (for Daisy a tripod, the other three legs lifted as high as the gait needs)
 walking gait needs at every step. For each, the body is set down stiff (every joint at its
 target) on the feet that take it first: the face of their convex hull with the centre of mass
 over it. Friction pins those feet where they touch. Then its weight comes on and the chassis
-settles where the position controllers' sag torques (kp times target minus angle), the links'
-weights and the feet's ground forces balance: six equations in the chassis's six degrees of
+settles where the position loops' torques (kp times target minus angle, plus the feed-forward
+efforts the description gives them: robots/feedforward.py), the links' weights and the feet's
+ground forces balance: six equations in the chassis's six degrees of
 freedom, solved by Newton (a first Jacobian from the legs' stiffness, then Broyden's updates);
 each stance leg's angles follow from its pinned foot, its ground force from its torques. On all
 legs, a foot that sags onto the ground is pinned where it lands, one the ground would have to
@@ -16,12 +17,14 @@ it, the weight comes on in steps. A design fails when a joint needs more than it
 output limit, the legs give way (no equilibrium carries the weight), the body tips, a foot needs
 more friction than `FRICTION`, or the chassis sags below the clearance.
 
-Held against the simulation (tests/test_support.py): where PyBullet's body comes to rest on the
-tripod the loads agree within 0.02 of a joint's limit (0.15 m segments 0.35 here, 0.34 there;
-0.25 m 0.59 and 0.57); the check before (a fixed number of sag iterations) said 0.38 and 0.65.
-The stock tripod lifted at once does not come to rest in PyBullet (its body overshoots the
-static sag, the lifted feet come down and the front elbow saturates): a static margin of 22 %
-is not a dynamic one. A check costs 8-12 ms on a standing design, 50-80 ms on one that fails.
+Held against the simulation (tests/test_support.py), Daisy with HEBI's feed-forward: where
+PyBullet's body holds the tripod on three feet the loads agree within 0.02 of a joint's limit
+(0.15 m segments 0.40 here, 0.38 there; 0.25 m 0.67 and 0.65); standing on all legs the chassis
+settles within 7 mm and 2 degrees of PyBullet's on the stock design and uneven ones. A lifted leg
+sags (or reaches down) to its own balance, and on all legs lands where it meets the ground. With
+the feed-forward there can be more than one rest: a body set down on four feet whose other two
+hang 3-4 cm up stays there, where PyBullet's, dropped from 2 cm, comes down on all six. A check
+costs 6-12 ms on a standing design, 50-100 ms on one that fails.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import numpy as np
 
 from coadapt_lab.robots.actuators import Actuators
 from coadapt_lab.robots.designs import Design
+from coadapt_lab.robots.feedforward import STANCE_BAND, StanceFeedForward
 from coadapt_lab.robots.gaits import Gait
 from coadapt_lab.robots.leg_statics import Legs, LegState, cross
 from coadapt_lab.robots.model import RobotModel
@@ -47,6 +51,7 @@ TOLERANCE = 1e-4  # share of the weight left unbalanced (as force, and as moment
 MOMENT_ARM = 0.1  # m: moments are balanced as forces at this lever
 MAX_ITERATIONS = 12
 FINITE_STEP = 1e-6  # m and rad: the differences' step where the stiffness estimate goes stale
+LIFTED_SAG_STEPS = 4  # fixed-point steps to a lifted leg's balance, at each pose the solve tries
 LOAD_STEPS = (0.25, 0.5, 0.75, 1.0)  # shares of the weight put on in turn where all at once fails
 
 
@@ -100,7 +105,7 @@ class _Rest:
 
 
 def _set_down(
-    feet: np.ndarray, centre: np.ndarray, legs: tuple[int, ...]
+    feet: np.ndarray, centre: np.ndarray, legs: tuple[int, ...], touch: float
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """(stance feet, chassis rotation) of the stiff body resting on `legs`' feet (chassis frame):
     the face of their hull with every other foot on or above it and the centre of mass over it,
@@ -126,7 +131,7 @@ def _set_down(
     if not rests.any():
         return None
     face = int(np.where(rests, normals[:, 2], -np.inf).argmax())
-    stance = np.array(legs)[heights[face] <= TOUCH]
+    stance = np.array(legs)[heights[face] <= touch]
     turn = cross(normals[face], np.array([0.0, 0.0, 1.0]))  # the chassis turned so that the face is level
     sine = float(np.linalg.norm(turn))
     rotation = _rotation(turn / sine * np.arcsin(min(sine, 1.0))) if sine > 1e-12 else np.eye(3)
@@ -140,16 +145,22 @@ def _rest(
     ((legs, joints)), its weight on (module docstring)."""
     kp = actuators.kp[legs.index]
     stiff = legs.state(targets)
-    placed = _set_down(stiff.feet, legs.centre_of_mass(stiff), group)
+    feedforward = StanceFeedForward(model) if model.description.feedforward == "stance-weight" else None
+    # with the feed-forward every foot it would give a share to is pushed onto the ground
+    touch = STANCE_BAND if feedforward is not None else TOUCH
+    placed = _set_down(stiff.feet, legs.centre_of_mass(stiff), group, touch)
     if placed is None:
         return _Rest(
             np.eye(3), np.zeros(3), np.zeros_like(targets), np.array(group), np.zeros((0, 3)), failure="tips"
         )
     stance, start = placed
     lift = model.foot_radius - (start @ stiff.feet[stance[0]])[2]
-    pinned = stiff.feet @ start.T + [0.0, 0.0, lift]  # every foot's world place as set down
+    pinned = stiff.feet @ start.T + [0.0, 0.0, lift]  # every foot's world place as set down,
+    pinned[stance, 2] = model.foot_radius  # those down on the ground
     lands = len(group) == len(model.limbs)  # on all legs any foot may carry; in a gait's step, the group's
-    return _Balance(legs, kp, targets, start, lift, model.foot_radius, lands).on(pinned, stance)
+    return _Balance(legs, kp, targets, start, lift, model.foot_radius, lands, feedforward, touch).on(
+        pinned, stance
+    )
 
 
 def _skews(vectors: np.ndarray) -> np.ndarray:
@@ -195,12 +206,16 @@ class _Balance:
         lift: float,
         radius: float,
         lands: bool,
+        feedforward: StanceFeedForward | None,
+        touch: float,
     ):
         self.legs, self.kp, self.targets, self.start, self.lift = legs, kp, targets, start, lift
         self.radius = radius  # the feet's: a foot's centre this high touches the ground
         # whether a lifted foot may come down and carry: not in a gait's step, where the lifted
         # legs are taken as high as the gait needs (how high is the gait's, not the body's, choice)
         self.lands = lands
+        self.feedforward = feedforward  # the efforts the loops add (the description's; robots/feedforward.py)
+        self.touch = touch  # how close to the ground a set-down foot must be to go down on it
 
     def on(self, pinned: np.ndarray, stance: np.ndarray) -> _Rest:
         """At rest on the `stance` feet, pinned at `pinned` (world, every foot's; the others' are
@@ -218,6 +233,9 @@ class _Balance:
                 found, settled = self._solve(pinned[stance], stance, share, x)
                 if settled:
                     landed, pulling = self._changes(found, stance)
+                elif found is not None and self._changes(found, stance)[0]:
+                    # no balance, heading onto lifted feet: they land where the solve took them
+                    landed, pulling = self._changes(found, stance)[0], []
                 else:  # no balance at this share: the body sinks onto its lowest lifted foot
                     landed, pulling = (self._lowest_lifted(last[0], stance) if last else []), []
                     if not landed or not self.lands:
@@ -247,12 +265,16 @@ class _Balance:
 
     def _set_down_again(self, state: LegState) -> tuple[np.ndarray, np.ndarray] | None:
         """(stance, every foot's pinned place) of the body set down afresh in its sagged shape."""
-        placed = _set_down(state.feet, self.legs.centre_of_mass(state), tuple(range(len(self.targets))))
+        placed = _set_down(
+            state.feet, self.legs.centre_of_mass(state), tuple(range(len(self.targets))), self.touch
+        )
         if placed is None:
             return None
         stance, self.start = placed
         self.lift = self.radius - (self.start @ state.feet[stance[0]])[2]
-        return stance, state.feet @ self.start.T + [0.0, 0.0, self.lift]
+        pinned = state.feet @ self.start.T + [0.0, 0.0, self.lift]
+        pinned[stance, 2] = self.radius
+        return stance, pinned
 
     def _failed(self, last: tuple[_Trial, np.ndarray, float] | None, stance: np.ndarray, why: str) -> _Rest:
         """The last balance reached before `why`, marked so."""
@@ -287,9 +309,8 @@ class _Balance:
     def _rest(self, found: _Trial, stance: np.ndarray, share: float) -> _Rest:
         rotation, state = found.rotation, found.state
         # a stance leg's joints sag to their torque; a lifted one's hold its own links' weight
-        held = -self.legs.gravity_torques(state, rotation.T @ [0.0, 0.0, -GRAVITY * share])
-        on_ground = np.isin(np.arange(len(self.targets)), stance)[:, None]
-        torques = np.where(on_ground, self.kp * (self.targets - state.angles), held)
+        # what every loop applies: a stance leg's carries its share, a lifted leg's its own links
+        torques = self._loops(state, rotation.T @ [0.0, 0.0, -GRAVITY * share], stance)
         return _Rest(rotation, found.position, torques, stance, found.forces @ rotation.T, share)
 
     def _imbalance(
@@ -300,7 +321,15 @@ class _Balance:
         state = legs.reach(self.angles, (feet - position) @ rotation, stance)
         self.angles = state.angles
         gravity = rotation.T @ [0.0, 0.0, -GRAVITY * share]
-        torques = self.kp * (self.targets - state.angles) + legs.gravity_torques(state, gravity)
+        lifted = ~np.isin(np.arange(len(self.targets)), stance)
+        angles = state.angles.copy()
+        angles[lifted] = self.targets[lifted]  # from its targets each time: a function of the pose alone
+        for _ in range(LIFTED_SAG_STEPS if lifted.any() else 0):
+            # a lifted leg sags (or, pushed, reaches down) until its joints balance
+            torques = self._loops(state, gravity, stance) + legs.gravity_torques(state, gravity)
+            angles[lifted] += torques[lifted] / self.kp[lifted]
+            state = legs.state(angles)
+        torques = self._loops(state, gravity, stance) + legs.gravity_torques(state, gravity)
         # each stance leg: motor and weight torques plus the ground's (rows . force) sum to zero
         forces = -np.linalg.solve(state.jacobians()[stance], torques[stance][..., None])[..., 0]
         force = forces.sum(axis=0) + legs.total_mass * gravity
@@ -308,6 +337,15 @@ class _Balance:
             legs.centre_of_mass(state), legs.total_mass * gravity
         )
         return np.concatenate([force, moment / MOMENT_ARM]), _Trial(x, rotation, position, state, forces)
+
+    def _loops(self, state: LegState, gravity: np.ndarray, stance: np.ndarray) -> np.ndarray:
+        """(legs, joints) what the position loops apply: their sag torque, and the feed-forward
+        (its share of the weight on the pinned feet: in the rest it solves for, the feet down)."""
+        torques = self.kp * (self.targets - state.angles)
+        if self.feedforward is None:
+            return torques
+        down = np.isin(np.arange(len(self.targets)), stance)
+        return torques + self.feedforward.leg_efforts(state, gravity, down)
 
     def _differences(
         self, x: np.ndarray, residual: np.ndarray, feet: np.ndarray, stance: np.ndarray, share: float
@@ -336,19 +374,19 @@ class _Balance:
                 if np.abs(residual).max() < tolerance:
                     return found, True
                 step = -np.linalg.solve(jacobian, residual)
-                trial, trial_found = self._imbalance(x + step, feet, stance, share)
-                last = trial_found
+                trial, trial_found = self._try(x + step, feet, stance, share)
+                last = trial_found or last
                 if np.linalg.norm(trial) >= np.linalg.norm(residual) and not exact:
                     # the estimate has gone stale: differences, then halve the step until it shrinks
                     jacobian, exact = self._differences(x, residual, feet, stance, share), True
                     step = -np.linalg.solve(jacobian, residual)
-                    trial, trial_found = self._imbalance(x + step, feet, stance, share)
+                    trial, trial_found = self._try(x + step, feet, stance, share)
                 for _ in range(6):  # halve the step until the imbalance shrinks
                     if np.linalg.norm(trial) < np.linalg.norm(residual):
                         break
                     step = 0.5 * step
-                    trial, trial_found = self._imbalance(x + step, feet, stance, share)
-                    last = trial_found
+                    trial, trial_found = self._try(x + step, feet, stance, share)
+                    last = trial_found or last
                 else:
                     return last, False
                 jacobian += np.outer(trial - residual - jacobian @ step, step) / (step @ step)  # Broyden
@@ -356,6 +394,16 @@ class _Balance:
         except np.linalg.LinAlgError:
             return None, False
         return found, False
+
+    def _try(
+        self, x: np.ndarray, feet: np.ndarray, stance: np.ndarray, share: float
+    ) -> tuple[np.ndarray, _Trial | None]:
+        """The imbalance at a pose the solve steps to; infinite where a leg cannot reach its foot
+        there (the step went too far)."""
+        try:
+            return self._imbalance(x, feet, stance, share)
+        except np.linalg.LinAlgError:
+            return np.full(6, np.inf), None
 
 
 def check_support(design: Design, robot: str, min_clearance: float) -> SupportCheck:
