@@ -36,10 +36,9 @@ from coadapt_lab.errors import AdapterError
 from coadapt_lab.project.config import SimConfig
 from coadapt_lab.resources import robot_description_path
 from coadapt_lab.robots.designs import Design, DesignSpace
-from coadapt_lab.robots.feedforward import GRAVITY, StanceFeedForward
+from coadapt_lab.robots.feedforward import StanceFeedForward
 from coadapt_lab.robots.model import RobotModel
 from coadapt_lab.robots.observation import build_observation, euler_from_quaternion
-from coadapt_lab.robots.rotations import quat_to_matrix
 
 FAMILY = "Daisy"
 # beside robot.toml: how HEBI's stock kit mounts its modules (joint_calibration.py)
@@ -152,7 +151,7 @@ class HebiDaisyAdapter:
         self._start_yaw = 0.0
         self.sent: list[np.ndarray] = []  # every position command of the last trial (the tests read it)
         self.sent_efforts: list[np.ndarray] = []  # and the feed-forward efforts sent with it in the trial
-        self._feedforward = self._feedforward_of(self.model)
+        self._feedforward = StanceFeedForward.of(self.model)
         self._positions = self.model.stand_pose.copy()  # the latest measured angles
 
     # discovery -----------------------------------------------------------------------------
@@ -217,19 +216,16 @@ class HebiDaisyAdapter:
     def mount(self, design: Design) -> None:
         """The design on the robot (as built): its joint limits, stand pose and statics."""
         self.model = RobotModel(design, self.model.robot)
-        self._feedforward = self._feedforward_of(self.model)
-
-    @staticmethod
-    def _feedforward_of(model: RobotModel) -> StanceFeedForward | None:
-        return StanceFeedForward(model) if model.description.feedforward == "stance-weight" else None
+        self._feedforward = StanceFeedForward.of(self.model)
 
     def _feedforward_efforts(self, pose: np.ndarray | None) -> np.ndarray | None:
         """The description's feed-forward efforts for the next control period, from the latest
         measured angles and the pose's tilt (level where it has none), as the simulation sends them."""
         if self._feedforward is None:
             return None
-        rotation = quat_to_matrix(pose[3:7]) if pose is not None else np.eye(3)
-        return self._feedforward.efforts(np.nan_to_num(self._positions), rotation.T @ [0.0, 0.0, -GRAVITY])
+        return self._feedforward.efforts_at(
+            np.nan_to_num(self._positions), None if pose is None else pose[3:7]
+        )
 
     def first_commands(self) -> list[dict[str, Any]]:
         """Where the soft start before a trial takes each joint: the mounted design's stand pose,

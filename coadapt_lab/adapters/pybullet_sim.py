@@ -33,7 +33,6 @@ from coadapt_lab.robots.designs import Design, DesignSpace
 from coadapt_lab.robots.feedforward import StanceFeedForward
 from coadapt_lab.robots.model import RobotModel
 from coadapt_lab.robots.observation import build_observation, euler_from_quaternion
-from coadapt_lab.robots.rotations import quat_to_matrix
 from coadapt_lab.robots.urdf import PLANAR_JOINTS, urdf_path
 
 
@@ -95,9 +94,7 @@ class PyBulletSimAdapter:
         self.model = RobotModel(design, self.robot)
         self.actuators = Actuators.of(self.model)
         self._torque_control = self.model.description.control == "torque"
-        self._feedforward = (
-            StanceFeedForward(self.model) if self.model.description.feedforward == "stance-weight" else None
-        )
+        self._feedforward = StanceFeedForward.of(self.model)
         if self._client is None:
             with silenced():  # PyBullet's C code prints to stdout, which is for data
                 self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
@@ -279,8 +276,7 @@ class PyBulletSimAdapter:
         if self._feedforward is None:
             return None
         orientation = self._calls.base_pose(self._body)[1]
-        gravity = quat_to_matrix(np.asarray(orientation)).T @ [0.0, 0.0, -GRAVITY]
-        return self._feedforward.efforts(np.array([state[0] for state in states]), gravity).tolist()
+        return self._feedforward.efforts_at(np.array([state[0] for state in states]), orientation).tolist()
 
     def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
         """The observations (joint positions, velocities, then the base values the description

@@ -20,6 +20,7 @@ import numpy as np
 
 from coadapt_lab.robots.leg_statics import Legs, LegState
 from coadapt_lab.robots.model import RobotModel
+from coadapt_lab.robots.rotations import quat_to_matrix
 
 GRAVITY = 9.81  # m/s^2
 STANCE_BAND = 0.02  # m: a foot this close to the lowest carries a share
@@ -34,6 +35,17 @@ class StanceFeedForward:
     def __init__(self, model: RobotModel):
         self.model = model
         self.legs = Legs(model)
+
+    @classmethod
+    def of(cls, model: RobotModel) -> StanceFeedForward | None:
+        """The feed-forward the robot's description asks for (`[robot] feedforward`), or None."""
+        return cls(model) if model.description.feedforward == "stance-weight" else None
+
+    def efforts_at(self, positions: np.ndarray, orientation: np.ndarray | None) -> np.ndarray:
+        """`efforts` for a chassis at `orientation` (x, y, z, w in the world; None: level), as
+        both adapters read it from their pose."""
+        rotation = np.eye(3) if orientation is None else quat_to_matrix(np.asarray(orientation, dtype=float))
+        return self.efforts(positions, rotation.T @ [0.0, 0.0, -GRAVITY])
 
     def efforts(self, positions: np.ndarray, gravity: np.ndarray) -> np.ndarray:
         """positions: (n_joints,) rad; gravity: (3,) m/s^2 in the chassis frame (level: (0, 0, -9.81))."""

@@ -145,7 +145,7 @@ def _rest(
     ((legs, joints)), its weight on (module docstring)."""
     kp = actuators.kp[legs.index]
     stiff = legs.state(targets)
-    feedforward = StanceFeedForward(model) if model.description.feedforward == "stance-weight" else None
+    feedforward = StanceFeedForward.of(model)
     # with the feed-forward every foot it would give a share to is pushed onto the ground
     touch = STANCE_BAND if feedforward is not None else TOUCH
     placed = _set_down(stiff.feet, legs.centre_of_mass(stiff), group, touch)
@@ -231,17 +231,15 @@ class _Balance:
         for share in LOAD_STEPS:
             for _ in range(2 * len(self.targets)):  # the feet that land or let go at this share
                 found, settled = self._solve(pinned[stance], stance, share, x)
-                if settled:
-                    landed, pulling = self._changes(found, stance)
-                elif found is not None and self._changes(found, stance)[0]:
-                    # no balance, heading onto lifted feet: they land where the solve took them
-                    landed, pulling = self._changes(found, stance)[0], []
-                else:  # no balance at this share: the body sinks onto its lowest lifted foot
-                    landed, pulling = (self._lowest_lifted(last[0], stance) if last else []), []
-                    if not landed or not self.lands:
-                        return self._failed(last, stance, "gives way")
-                    found = last[0]
-                    self.angles = found.state.angles
+                landed, pulling = self._changes(found, stance) if found is not None else ([], [])
+                if not settled:  # no balance: its forces say nothing; lifted feet it heads onto land
+                    pulling = []
+                    if not landed:  # nor any it heads onto: the body sinks onto its lowest lifted foot
+                        landed = self._lowest_lifted(last[0], stance) if last else []
+                        if not landed or not self.lands:
+                            return self._failed(last, stance, "gives way")
+                        found = last[0]
+                        self.angles = found.state.angles
                 if not landed and not pulling:
                     break
                 if landed:
@@ -308,7 +306,6 @@ class _Balance:
 
     def _rest(self, found: _Trial, stance: np.ndarray, share: float) -> _Rest:
         rotation, state = found.rotation, found.state
-        # a stance leg's joints sag to their torque; a lifted one's hold its own links' weight
         # what every loop applies: a stance leg's carries its share, a lifted leg's its own links
         torques = self._loops(state, rotation.T @ [0.0, 0.0, -GRAVITY * share], stance)
         return _Rest(rotation, found.position, torques, stance, found.forces @ rotation.T, share)
