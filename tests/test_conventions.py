@@ -62,15 +62,17 @@ def _feet(q: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def test_all_zeros_put_every_leg_straight_out_and_level():
+    """Both segments straight out along the mount's own direction from the chassis centre, level
+    with the shoulder axis (the actuators' widths offset them sideways, HEBI's kit geometry)."""
     model = RobotModel(SPACE.original())
+    frames = model.forward_kinematics(np.zeros(18))
     feet = _feet(np.zeros(18))
     for limb in model.description.limbs:
-        mount = model.forward_kinematics(np.zeros(18))[f"{limb.name}/hip"][:3, 3]
-        outward = feet[limb.name] - mount
-        assert outward[2] == pytest.approx(0.0, abs=1e-12)  # level with its mount
-        # along the mount's own direction from the chassis centre
-        assert np.cross(outward[:2], mount[:2]) == pytest.approx(0.0, abs=1e-9)
-        assert outward[:2] @ mount[:2] > 0
+        mount = frames[f"{limb.name}/hip"][:3, 3]
+        outward = feet[limb.name] - frames[f"{limb.name}/upper"][:3, 3]
+        assert outward[2] == pytest.approx(0.0, abs=1e-12)
+        along = outward[:2] @ mount[:2] / np.linalg.norm(mount[:2])
+        assert along == pytest.approx(2 * 0.325, abs=1e-9)
 
 
 @pytest.mark.parametrize("joint, axis, sign", [("shoulder", 2, 1), ("elbow", 2, 1), ("base", 0, 1)])

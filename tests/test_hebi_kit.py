@@ -1,7 +1,7 @@
 """HEBI's stock Daisy kit against this description (issue 35): the joint signs in
 hardware/daisy/hebi-kit-calibration.toml, checked with HEBI's own robot model (hebi.robot_model)
-built from the kit's published leg files, joint by joint, and the kit's own seed angles read as
-a stance in our frame. A wrong sign here is the one failure that swings a real leg into the
+built from the kit's published leg files: every foot where HEBI's model puts it at the same
+angles, and the kit's own seed angles read as a stance in our frame. A wrong sign here is the one failure that swings a real leg into the
 chassis, so this test is independent of our kinematics code: HEBI computes its side."""
 
 from __future__ import annotations
@@ -80,48 +80,37 @@ def test_the_description_mounts_the_legs_where_the_kit_does(ours):
         np.testing.assert_allclose(mount[:2], expected, atol=1e-9)
 
 
-@pytest.mark.parametrize("pose", ["stand", "crouched", "reaching"])
-def test_each_joint_moves_the_foot_the_way_hebis_model_moves_it_under_the_kit_signs(kit, ours, pose):
-    """For every joint: turning it a little in our model moves the foot in the same direction as
-    turning the module by the mapped angle in HEBI's model (cosine > 0.8). A sign the wrong way
-    round gives a cosine near -1. The legs' geometry differs by centimetres (the shoulder's
-    offset), which bends the directions a little but never turns them round."""
-    model, calibration = ours
+def kit_test_pose(model: RobotModel, calibration: JointCalibration, pose: str) -> np.ndarray:
+    """Our joint angles for a named pose: the stand pose, two far from it, or HEBI's own seeds."""
+    if pose == "seed":
+        modules = np.concatenate([KIT_SEEDS[side] for side in KIT_SIDES])
+        return calibration.from_modules(modules, np.zeros(18), np.zeros(18))[0]
     q = model.stand_pose.copy()
-    if pose != "stand":  # shoulder and elbow, away from the stand pose
+    if pose != "stand":  # base, shoulder and elbow away from the stand pose
         shoulder, elbow = (0.5, -2.3) if pose == "crouched" else (-0.4, -0.8)
-        q[1::3], q[2::3] = shoulder, elbow
-        q[0::3] = 0.2
+        q[0::3], q[1::3], q[2::3] = 0.2, shoulder, elbow
+    return q
+
+
+@pytest.mark.parametrize("pose", ["stand", "crouched", "reaching", "seed"])
+def test_every_foot_is_where_hebis_model_puts_it(kit, ours, pose):
+    """At the same joint angles, mapped through the kit signs, HEBI's model and ours put every
+    foot at the same place on the stock 325 mm design. A sign the wrong way round moves a foot
+    by tens of centimetres; the description's geometry off HEBI's by a bracket, by centimetres."""
+    model, calibration = ours
+    q = kit_test_pose(model, calibration, pose)
     modules = calibration.to_modules(q)
-    step = 1e-4
     for leg, hebi_leg in enumerate(kit):
-        joints = slice(3 * leg, 3 * leg + 3)
-        for k in range(3):
-            index = 3 * leg + k
-            moved = q.copy()
-            moved[index] += step
-            ours_direction = our_foot(model, moved, leg) - our_foot(model, q, leg)
-            module_moved = modules[joints].copy()
-            module_moved[k] += calibration.sign[index] * step
-            hebi_direction = (
-                hebi_leg.get_end_effector(module_moved)[:3, 3]
-                - hebi_leg.get_end_effector(modules[joints])[:3, 3]
-            )
-            cosine = (
-                ours_direction
-                @ hebi_direction
-                / np.linalg.norm(ours_direction)
-                / np.linalg.norm(hebi_direction)
-            )
-            assert cosine > 0.8, f"{model.joint_names[index]} at {pose}: cosine {cosine:+.2f}"
+        hebi_foot = hebi_leg.get_end_effector(modules[3 * leg : 3 * leg + 3])[:3, 3]
+        gap = np.linalg.norm(our_foot(model, q, leg) - hebi_foot)
+        assert gap < 0.001, f"leg{leg + 1} at {pose}: {1000 * gap:.1f} mm from HEBI's foot"
 
 
 def test_the_kits_seed_angles_are_a_stance_in_our_frame(kit, ours):
     """HEBI's seeds, read through the kit signs, put every foot of our model below the mounts and
     out beyond them, as HEBI's model puts them, and the two models' feet agree in height order."""
     model, calibration = ours
-    modules = np.concatenate([KIT_SEEDS[side] for side in KIT_SIDES])
-    q, _, _ = calibration.from_modules(modules, np.zeros(18), np.zeros(18))
+    q = kit_test_pose(model, calibration, "seed")
     for leg, (hebi_leg, distance) in enumerate(zip(kit, KIT_DISTANCES)):
         foot = our_foot(model, q, leg)
         hebi_foot = hebi_leg.get_end_effector(np.asarray(KIT_SEEDS[KIT_SIDES[leg]]))[:3, 3]
