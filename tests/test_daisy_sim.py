@@ -69,8 +69,9 @@ def test_a_scripted_tripod_gait_walks_forward_for_ten_seconds(sim, name):
 def test_designs_at_the_bounds_simulate_ten_seconds_of_random_actions_stably(corner):
     """The corners of the space under random actions: no joint chatters (its speed change
     flipping sign by over 1 rad/s each way on consecutive physics steps), no energy from nowhere,
-    and the chassis of the all-short design stays clear of the ground (at 240 Hz it chattered on
-    99 % of steps and lay on the ground)."""
+    and the chassis of the all-short design, which its stand pose leaves on the ground (HEBI's
+    shoulder axis is 0.1 m above the base axis), rests on it without sinking in (at 240 Hz it
+    chattered on 99 % of steps)."""
     values = {
         "low": SPACE.low,
         "high": SPACE.high,
@@ -85,7 +86,8 @@ def test_designs_at_the_bounds_simulate_ten_seconds_of_random_actions_stably(cor
     assert probe.chatter_share < 0.02
     assert probe.largest_excess < 1.0  # J in one control step beyond the motors' work
     if corner == "low":
-        assert clearance.min() > sim.task.touch_clearance, "the chassis touched the ground"
+        assert sim.model.standing_height() < 0.05  # the stand pose puts the chassis down
+        assert clearance.min() > -0.002, "the chassis sank into the ground"
 
 
 def test_the_physics_step_is_divided_only_where_a_design_needs_it():

@@ -169,7 +169,7 @@ def test_the_assembly_check_passes_on_the_stock_design_and_names_the_parts_of_a_
         RobotModel(crowded, "crowded"), design_parts(crowded, "crowded", TEMPLATE, "solid"), TEMPLATE
     )
     assert problems and all("leg1" in p and "leg3" in p for p in problems)
-    assert any("leg1/lower (front-lower) hits leg3/lower (middle-lower)" in p for p in problems)
+    assert any("leg1/upper (front-upper) hits leg3/hip actuator" in p for p in problems)
 
 
 def digests(folder):

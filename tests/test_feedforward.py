@@ -42,7 +42,11 @@ def test_a_lifted_leg_holds_only_its_own_weight(stock):
     forces = ground_forces(stock, q, efforts)
     assert np.linalg.norm(forces[1]) < 1e-6
     assert forces[[0, 2, 3, 4, 5], 2].sum() == pytest.approx(stock.total_mass * 9.81)
-    assert abs(efforts[4]) < 0.5 * abs(efforts[1])  # its shoulder: its own links, not a share
+    legs = Legs(stock)
+    own_weight = -legs.gravity_torques(legs.state(q[legs.index]), LEVEL)[1]
+    np.testing.assert_allclose(efforts[3:6], own_weight, atol=1e-9)  # its links', not a share
+    standing = StanceFeedForward(stock).efforts(stock.stand_pose, LEVEL)
+    assert abs(efforts[4]) < abs(standing[4])  # its share of the body's gone
 
 
 def test_a_body_on_its_chassis_puts_no_weight_on_its_feet(stock):

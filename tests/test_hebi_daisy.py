@@ -312,7 +312,7 @@ def test_a_trial_sends_the_feed_forward_efforts_in_the_modules_signs_and_a_soft_
 
 def test_a_labs_calibration_turns_and_shifts_the_joints_it_names_over_the_kits(tmp_path, monkeypatch):
     path = tmp_path / "calibration.toml"
-    path.write_text('["leg1/shoulder"]\nsign = 1\n\n["leg2/elbow"]\nzero = 0.1\n')
+    path.write_text('["leg1/elbow"]\nsign = -1\n\n["leg2/elbow"]\nzero = 0.1\n')
     monkeypatch.setenv("COADAPT_JOINT_CALIBRATION", str(path))
     adapter = imitation()
     try:
@@ -323,13 +323,13 @@ def test_a_labs_calibration_turns_and_shifts_the_joints_it_names_over_the_kits(t
         adapter.close()
     names, stand = adapter.model.joint_names, adapter.model.stand_pose
     kit = JointCalibration.load(robot_description_path("daisy").parent / "hebi-kit-calibration.toml", names)
-    shoulder, elbow = names.index("leg1/shoulder"), names.index("leg2/elbow")
-    assert abs(stand[shoulder]) > 0.1 and kit.sign[shoulder] == -1  # the change shows
-    assert modules[shoulder] == pytest.approx(stand[shoulder])  # the lab's sign, over the kit's
+    flipped, elbow = names.index("leg1/elbow"), names.index("leg2/elbow")
+    assert abs(stand[flipped]) > 0.1 and kit.sign[flipped] == 1  # the change shows
+    assert modules[flipped] == pytest.approx(-stand[flipped])  # the lab's sign, over the kit's
     assert modules[elbow] == pytest.approx(
         kit.sign[elbow] * stand[elbow] + 0.1
     )  # the kit's sign, the lab's zero
-    others = [i for i in range(18) if i not in (shoulder, elbow)]
+    others = [i for i in range(18) if i not in (flipped, elbow)]
     assert np.allclose(modules[others], kit.to_modules(stand)[others])
     assert np.allclose(observation[:18], stand, atol=1e-6)  # the policy sees the description's frame
     assert episode.metadata["joint_calibration"] == f"{path} over {kit.source}"

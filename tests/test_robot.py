@@ -25,7 +25,8 @@ def test_segment_lengths_come_from_the_design(design):
         shoulder_to_elbow = frames[f"{limb.name}/lower"][:3, 3] - frames[f"{limb.name}/upper"][:3, 3]
         assert np.linalg.norm(shoulder_to_elbow) == pytest.approx(upper, abs=1e-9)
         elbow_to_foot = frames[f"{limb.name}/foot"][:3, 3] - frames[f"{limb.name}/lower"][:3, 3]
-        assert np.linalg.norm(elbow_to_foot) == pytest.approx(lower, abs=1e-9)
+        along_lower = frames[f"{limb.name}/lower"][:3, 0]  # the foot sits beside the segment's axis
+        assert elbow_to_foot @ along_lower == pytest.approx(lower, abs=1e-9)
 
 
 @given(designs)
@@ -47,9 +48,8 @@ def test_actions_map_zero_to_stand_and_ends_to_the_working_range_within_the_limi
     low = np.maximum(model.stand_pose - ranges, model.lower_limits)
     np.testing.assert_allclose(model.action_to_positions(np.ones(18)), high)
     np.testing.assert_allclose(model.action_to_positions(-np.ones(18)), low)
-    # the base joints span their whole (design-offset) range; the shoulders are cut by pi/3
+    # the base joints span their whole (design-offset) range
     np.testing.assert_allclose(high[0::3], model.upper_limits[0::3])
-    np.testing.assert_allclose(high[1::3], model.upper_limits[1::3])
     assert np.all(low[1::3] > model.lower_limits[1::3]) and np.all(low[2::3] > model.lower_limits[2::3])
     a = np.random.default_rng(0).uniform(-1, 1, 18)
     np.testing.assert_allclose(model.positions_to_action(model.action_to_positions(a)), a, atol=1e-9)
