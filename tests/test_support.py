@@ -23,7 +23,7 @@ def test_the_stock_design_stands_and_holds_a_tripod_with_torque_to_spare(space):
 
 
 def test_short_legs_stand_easily(space):
-    check = check_support(lengths(space, 0.15), "daisy", CLEARANCE)
+    check = check_support(lengths(space, 0.2), "daisy", CLEARANCE)
     assert check.stands and check.torque_margin > 0.5
 
 
@@ -31,7 +31,7 @@ def test_all_segments_at_half_a_metre_cannot_carry_a_tripod(space):
     check = check_support(lengths(space, 0.5), "daisy", CLEARANCE)
     assert not check.stands and check.torque_margin < 0
     assert (
-        "shoulder" in check.reason
+        "elbow" in check.reason
         and "torque limit" in check.reason
         and "on leg1, leg4, leg5" in check.reason
     )
@@ -39,7 +39,7 @@ def test_all_segments_at_half_a_metre_cannot_carry_a_tripod(space):
 
 def test_long_upper_segments_on_short_lower_ones_sag_the_chassis_below_the_clearance(space):
     design = space.from_mapping(
-        {n: 0.4 if n.endswith("upper") else 0.12 for n in space.names if n.endswith(("upper", "lower"))},
+        {n: 0.35 if n.endswith("upper") else 0.18 for n in space.names if n.endswith(("upper", "lower"))},
         base=space.original(),
     )
     check = check_support(design, "daisy", CLEARANCE)
@@ -62,14 +62,14 @@ TILTED_BACK = {
 
 
 def test_a_foot_that_needs_more_friction_than_counted_on_is_refused(space, monkeypatch):
-    """Standing on uneven legs its rear feet push out at 0.06 of their load (the feed-forward
+    """Standing on uneven legs a front foot pushes out at 0.04 of its load (the feed-forward
     carries the weight straight down, the loops' sag the rest): with less friction counted on,
     it would slide."""
     import coadapt_lab.robots.support as support
 
-    monkeypatch.setattr(support, "FRICTION", 0.05)
+    monkeypatch.setattr(support, "FRICTION", 0.02)
     check = check_support(space.from_mapping(ROCKS_FORWARD), "daisy", CLEARANCE)
-    assert not check.stands and "friction" in check.reason and "(counted on: 0.05)" in check.reason
+    assert not check.stands and "friction" in check.reason and "(counted on: 0.02)" in check.reason
     assert "standing on all legs" in check.reason
 
 
@@ -111,13 +111,12 @@ def test_standing_on_all_legs_the_chassis_settles_where_the_simulations_does(spa
     assert pitch == pytest.approx(np.degrees(np.arctan2(-rotation[2, 0], rotation[2, 2])), abs=1.5)
 
 
-@pytest.mark.parametrize("value", [0.15, 0.2, 0.25])
+@pytest.mark.parametrize("value", [0.18, 0.25, 0.325])
 def test_the_equilibrium_loads_agree_with_the_simulation_holding_a_tripod(space, value):
     """Within 0.04 of a joint's limit where PyBullet's body holds the tripod on three feet
-    (measured: 0.40 against 0.38 at 0.15 m, 0.54 / 0.53 at 0.20 m, 0.67 / 0.65 at 0.25 m; the
-    sag iterations the check once was said 0.38, 0.51 and 0.65 without the feed-forward, where
-    PyBullet said 0.33, 0.45 and 0.57). Longer legs, lifted at once, come down onto a lifted
-    foot in PyBullet and share the load the check puts on three."""
+    (measured on HEBI's kit geometry: 0.41 against 0.44 at 0.18 m, 0.57 / 0.59 at 0.25 m, 0.74 /
+    0.74 at the stock 0.325 m). Longer legs, lifted at once, come down onto a lifted foot in
+    PyBullet and share the load the check puts on three (0.80 against 0.71 at 0.35 m)."""
     design = lengths(space, value)
     predicted = 1 - check_support(design, "daisy", CLEARANCE).torque_margin
     sim = PyBulletSimAdapter()
