@@ -22,7 +22,7 @@ from coadapt_lab.robots.support import check_support
 # pair's parameters (scaled) to TARGET, less a small action cost. The lab varies only the
 # front pair (the others stay original), as one would to keep a study small.
 FREE = ("front_upper", "front_lower", "front_base_offset")
-TARGET = np.array([0.5, 0.6, 0.3])
+TARGET = np.array([0.5, 0.7, 0.3])
 HELD = {
     "middle_upper": 0.325,
     "middle_lower": 0.325,

@@ -255,7 +255,9 @@ def test_a_port_that_answers_but_is_no_ray_head_is_refused_by_the_trial_join(mon
 
 @pytest.mark.slow  # a local Ray start and the search's rollouts twice
 def test_the_simulation_baseline_on_ray_actors_equals_the_serial_path(tmp_path):
-    with init_project(tmp_path / "w0", "daisy", 5, "quick", TINY) as project:
+    # four particles for one iteration: the support check would refuse every design they visit
+    unchecked = {**TINY, "proposal.support_check": "false"}
+    with init_project(tmp_path / "w0", "daisy", 5, "quick", unchecked) as project:
         run_coadaptation(project, None, 1, record=False)  # the initial design and its episodes
     shutil.copytree(tmp_path / "w0", tmp_path / "w2")
     chosen = []
