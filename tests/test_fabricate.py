@@ -15,11 +15,12 @@ from conftest import assert_user_error, run_cli
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from coadapt_lab.errors import LabError
 from coadapt_lab.fabrication.assembly import assembly_problems
 from coadapt_lab.fabrication.export import write_parts
 from coadapt_lab.fabrication.parts import design_parts
 from coadapt_lab.fabrication.printing import print_pose
-from coadapt_lab.fabrication.template import SegmentTemplate, bolt_positions
+from coadapt_lab.fabrication.template import SegmentTemplate, bolt_positions, segment_geometry
 from coadapt_lab.project.directory import start_design
 from coadapt_lab.resources import data_root
 from coadapt_lab.robots.designs import DesignSpace
@@ -37,7 +38,18 @@ def unit_designs():
 def test_every_mesh_is_one_closed_body_spanning_the_simulated_link_length(space, unit, mode):
     design = space.validate(space.from_unit(unit))
     model = RobotModel(design, "daisy")
-    parts = design_parts(design, "daisy", TEMPLATE, mode)
+    try:
+        parts = design_parts(design, "daisy", TEMPLATE, mode)
+    except LabError as refused:  # tube mode: an upper too short for its two sockets
+        g = segment_geometry(model, "leg1/upper")
+        sockets = (
+            g.proximal_actuator[0]
+            + g.distal_actuator[0]
+            + 2 * (TEMPLATE.bracket_clearance + TEMPLATE.web_thickness)
+        )
+        shortest = min(v for name, v in design.as_dict().items() if name.endswith("_upper")) * 1000
+        assert mode == "tube" and "too short for tube mode" in str(refused) and shortest <= sockets
+        return
     assert sum(p.quantity for p in parts) == 12
     for part in parts:
         for mesh in part.meshes.values():

@@ -17,9 +17,10 @@ it, the weight comes on in steps. A design fails when a joint needs more than it
 output limit, the legs give way (no equilibrium carries the weight), the body tips, a foot needs
 more friction than `FRICTION`, or the chassis sags below the clearance.
 
-Held against the simulation (tests/test_support.py), Daisy with HEBI's feed-forward: where
-PyBullet's body holds the tripod on three feet the loads agree within 0.02 of a joint's limit
-(0.15 m segments 0.40 here, 0.38 there; 0.25 m 0.67 and 0.65); standing on all legs the chassis
+Held against the simulation (tests/test_support.py), Daisy on HEBI's kit geometry with its
+feed-forward: where PyBullet's body holds the tripod on three feet the loads agree within 0.03
+of a joint's limit (0.18 m segments 0.41 here, 0.44 there; 0.25 m 0.57 and 0.59; the stock
+0.325 m 0.74 and 0.74); standing on all legs the chassis
 settles within 7 mm and 2 degrees of PyBullet's on the stock design and uneven ones. A lifted leg
 sags (or reaches down) to its own balance, and on all legs lands where it meets the ground. With
 the feed-forward there can be more than one rest: a body set down on four feet whose other two
