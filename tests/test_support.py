@@ -31,9 +31,7 @@ def test_all_segments_at_half_a_metre_cannot_carry_a_tripod(space):
     check = check_support(lengths(space, 0.5), "daisy", CLEARANCE)
     assert not check.stands and check.torque_margin < 0
     assert (
-        "elbow" in check.reason
-        and "torque limit" in check.reason
-        and "on leg1, leg4, leg5" in check.reason
+        "elbow" in check.reason and "torque limit" in check.reason and "on leg1, leg4, leg5" in check.reason
     )
 
 
