@@ -152,6 +152,21 @@ def test_the_bill_of_materials_adds_up(space, tmp_path):
     assert json.loads((tmp_path / "tube" / "bom.json").read_text())["fasteners"] == bom["fasteners"]
 
 
+def test_the_printed_foot_is_where_the_model_puts_the_foot(space):
+    """The kit's foot sits 44 mm beside the elbow's mid-plane (HEBI's inline output); a printed
+    lower segment puts its foot there too, so the model describes the leg the lab builds."""
+    stock = space.original()
+    model = RobotModel(stock, "daisy")
+    lower = next(p for p in design_parts(stock, "daisy", TEMPLATE, "solid") if p.geometry.foot_radius)
+    link = lower.links[0]
+    _, (x, y, _), radius = model.contact_points[f"{model.description.link(link).limb}/foot"]
+    assert abs(y) > 0.04
+    (mesh,) = lower.meshes.values()
+    np.testing.assert_allclose(mesh.bounds[:, 1].min(), 1000 * (y - radius), atol=0.5)
+    np.testing.assert_allclose(mesh.bounds[1, 0], 1000 * (x + radius), atol=0.5)
+    assert mesh.body_count == 1  # the foot's arm joins it to the beam
+
+
 def test_the_assembly_check_passes_on_the_stock_design_and_names_the_parts_of_a_clash(
     space, tmp_path, monkeypatch
 ):

@@ -91,6 +91,18 @@ def _bracket(
     return _union([plate, tongue, web]), drills, axis_x + toward * reach
 
 
+def _foot(g: SegmentGeometry, at_x: float) -> Manifold:
+    """The foot at the segment's end, beside the leg's plane where the description puts it (the
+    kit's R8 link ends in an inline output, 20 mm beyond the elbow's face), on an arm as thick as
+    the beam."""
+    assert g.foot_radius is not None
+    foot = _sphere(g.foot_radius, [at_x, g.foot_offset, 0])
+    if not g.foot_offset:
+        return foot
+    arm = _cylinder(g.tube_outer, [at_x, 0, 0], [at_x, g.foot_offset, 0])
+    return _union([foot, arm, _sphere(g.tube_outer, [at_x, 0, 0])])
+
+
 def solid_segment(t: SegmentTemplate, g: SegmentGeometry) -> trimesh.Trimesh:
     """One printed segment: an output bracket, a hollow beam on the leg's plane, and a housing
     bracket or the foot."""
@@ -98,7 +110,7 @@ def solid_segment(t: SegmentTemplate, g: SegmentGeometry) -> trimesh.Trimesh:
     bodies, drills = [near], list(near_drills)
     if g.foot_radius:
         end = g.length
-        bodies.append(_sphere(g.foot_radius, [g.length, 0, 0]))
+        bodies.append(_foot(g, g.length))
     else:
         far, far_drills, end = _bracket(t, t.housing, g, distal=True)
         bodies.append(far)
@@ -147,7 +159,7 @@ def socketed_ends(t: SegmentTemplate, g: SegmentGeometry) -> tuple[trimesh.Trime
     proximal = _minus(_union([near, collar]), near_drills + cutters)
     at_origin = replace(g, length=0.0)
     if g.foot_radius:
-        far = _sphere(g.foot_radius, [0.0, 0, 0])
+        far = _foot(g, 0.0)
         far_drills: list[Manifold] = []
     else:
         far, far_drills, _ = _bracket(t, t.housing, at_origin, distal=True)

@@ -206,6 +206,7 @@ class SegmentGeometry:
     proximal_actuator: tuple[float, float]  # (radius, half-length) of the actuator it bolts to
     distal_actuator: tuple[float, float] | None  # the next joint's actuator; None: a foot
     foot_radius: float | None
+    foot_offset: float  # the foot's centre beside the leg's plane (y), where the description puts it
     proximal_torque: float  # N*m, the torque limit of the actuator it bolts to
     distal_torque: float | None  # N*m, the next joint's actuator's; None: a foot
 
@@ -228,7 +229,7 @@ def segment_geometry(model: RobotModel, link: str) -> SegmentGeometry:
     outer, inner = (r * 1000 for r in next(p.size for p in spec.parts if p.shape == "tube"))
     driving = next(j for j in model.joints if j.child == link)
     following = next((j for j in model.joints if j.parent == link), None)
-    feet = [p.size[0] * 1000 for p in spec.parts if p.name == "foot"]
+    feet = [(p.size[0] * 1000, p.origin[1] * 1000) for p in spec.parts if p.name == "foot"]
 
     def actuator(joint: Any) -> tuple[float, float]:
         return joint.actuator.radius * 1000, joint.actuator.length * 500
@@ -239,7 +240,8 @@ def segment_geometry(model: RobotModel, link: str) -> SegmentGeometry:
         tube_inner=inner,
         proximal_actuator=actuator(driving),
         distal_actuator=None if feet else actuator(following),
-        foot_radius=feet[0] if feet else None,
+        foot_radius=feet[0][0] if feet else None,
+        foot_offset=feet[0][1] if feet else 0.0,
         proximal_torque=driving.actuator.effort_limit,
         distal_torque=None if feet else following.actuator.effort_limit,
     )
