@@ -65,7 +65,13 @@ def test_a_scripted_tripod_gait_walks_forward_for_ten_seconds(sim, name):
     assert np.all(np.abs(torques) <= sim.model.effort_limits * (1 + 1e-6))
 
 
-@pytest.mark.parametrize("corner", ["low", "high", "mixed"])
+# the physics audit's drawn design 11: a short middle upper segment on a long lower one, whose
+# shoulder is light only with the lower segment folded in (4.4 % chatter when the step was sized
+# at the stand pose)
+SHORT_MIDDLE_UPPER = [0.472, 0.488, 0.126, 0.448, 0.493, 0.484, -0.14, 0.189, 0.156]
+
+
+@pytest.mark.parametrize("corner", ["low", "high", "mixed", "short middle upper"])
 def test_designs_at_the_bounds_simulate_ten_seconds_of_random_actions_stably(corner):
     """The corners of the space under random actions: no joint chatters (its speed change
     flipping sign by over 1 rad/s each way on consecutive physics steps), no energy from nowhere,
@@ -76,6 +82,7 @@ def test_designs_at_the_bounds_simulate_ten_seconds_of_random_actions_stably(cor
         "low": SPACE.low,
         "high": SPACE.high,
         "mixed": np.where(np.arange(9) % 2, SPACE.low, SPACE.high),
+        "short middle upper": np.array(SHORT_MIDDLE_UPPER),
     }
     sim = PyBulletSimAdapter(SimConfig(episode_steps=200))
     sim.mount(SPACE.validate(values[corner]))
@@ -91,15 +98,15 @@ def test_designs_at_the_bounds_simulate_ten_seconds_of_random_actions_stably(cor
 
 
 def test_the_physics_step_is_divided_only_where_a_design_needs_it():
-    """The stock design keeps the configured 240 Hz (and its speed); the all-short one, whose
-    lower segments are light, gets a step fine enough for them."""
+    """The stock design keeps about the configured 240 Hz (and its speed); the all-short one,
+    whose lower segments are light, gets a step fine enough for them."""
     sim = PyBulletSimAdapter(SimConfig())
     sim.mount(SPACE.original())
     stock = sim.physics_hz
     sim.mount(SPACE.validate(SPACE.low))
     short = sim.physics_hz
     sim.close()
-    assert stock == 240.0
+    assert 240.0 <= stock <= 280.0  # its lightest joint over the working range: 260 Hz
     assert short > 4 * stock and short % 20.0 == 0.0  # whole physics steps per control step
 
 

@@ -15,6 +15,7 @@ raised to make a design work.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import sys
@@ -153,21 +154,40 @@ class PyBulletSimAdapter:
         self._ready = False
 
     def _effective_inertias(self) -> np.ndarray:
-        """Each actuated joint's effective inertia (kg*m^2) at the stand pose with the rest of
-        the body free (a floating base included): 1 / (M^-1)_ii of PyBullet's joint-space mass
-        matrix M, the inertia a torque on that joint alone meets in flight. A foot on the ground
-        only adds to it, so this is the light case the step must handle."""
+        """Each actuated joint's lightest effective inertia (kg*m^2) over its working range, with
+        the rest of the body free (a floating base included): 1 / (M^-1)_ii of PyBullet's
+        joint-space mass matrix M, the inertia a torque on that joint alone meets in flight, at
+        each of `_working_poses`. A foot on the ground only adds to it, so this is the light case
+        the step must handle. (At the stand pose alone a short upper segment's shoulder read
+        heavier than it is with its lower segment folded in, and chattered on 4.4 % of steps.)"""
         assert self.model is not None
         p, body = self._client, self._body
         movable = [
             j for j in range(p.getNumJoints(body)) if p.getJointInfo(body, j)[2] != pybullet.JOINT_FIXED
         ]
-        positions = dict(zip(self._joint_ids, self.model.stand_pose.tolist()))
-        mass_matrix = np.array(p.calculateMassMatrix(body, [positions.get(j, 0.0) for j in movable]))
-        base_dofs = len(mass_matrix) - len(movable)  # 6 on a floating base, 0 on a fixed one
-        column = {j: base_dofs + i for i, j in enumerate(movable)}
-        inverse_diagonal = np.diag(np.linalg.inv(mass_matrix))
-        return 1.0 / inverse_diagonal[[column[j] for j in self._joint_ids]]
+        lightest = np.full(len(self._joint_ids), np.inf)
+        for pose in self._working_poses():
+            positions = dict(zip(self._joint_ids, pose.tolist()))
+            mass_matrix = np.array(p.calculateMassMatrix(body, [positions.get(j, 0.0) for j in movable]))
+            base_dofs = len(mass_matrix) - len(movable)  # 6 on a floating base, 0 on a fixed one
+            column = {j: base_dofs + i for i, j in enumerate(movable)}
+            inverse_diagonal = np.diag(np.linalg.inv(mass_matrix))
+            lightest = np.minimum(lightest, 1.0 / inverse_diagonal[[column[j] for j in self._joint_ids]])
+        return lightest
+
+    def _working_poses(self) -> Iterator[np.ndarray]:
+        """The stand pose and, on a robot of limbs, every corner and middle of the action range
+        taken alike on all limbs (each joint of a limb at -1, 0 or +1: 27 poses for Daisy's three
+        joints a leg). A planar body's joints differ one from the next: its stand pose alone."""
+        assert self.model is not None
+        yield self.model.stand_pose
+        if not self.model.limbs:
+            return
+        kinds = [name.split("/", 1)[1] for name in self.model.joint_names]
+        names = sorted(set(kinds), key=kinds.index)
+        for levels in itertools.product((-1.0, 0.0, 1.0), repeat=len(names)):
+            action = np.array([levels[names.index(kind)] for kind in kinds])
+            yield self.model.action_to_positions(action)
 
     def close(self) -> None:
         if self._client is not None:
