@@ -65,13 +65,14 @@ def walk_and_measure(steps):
 
 
 def test_the_distance_walked_height_and_orientation_follow_the_true_path():
-    true, measured = walk_and_measure(300)  # 15 s: with true friction the gait goes ~0.85 m in 10
+    true, measured = walk_and_measure(300)  # 15 s: on the kit's geometry the gait goes ~0.7 m in 10
     walked = true[-1, :2] - true[0, :2]
     found = measured[-1, :2] - measured[0, :2]
-    assert np.linalg.norm(walked) > 1.0  # the gait walks: the comparison means something
+    assert np.linalg.norm(walked) > 0.6  # the gait walks: the comparison means something
     assert np.linalg.norm(found - walked) < 0.1 * np.linalg.norm(walked)
-    # heights from the feet, once the simulation's start has dropped the body onto them
-    assert np.max(np.abs(measured[2:, 2] - true[2:, 2])) < 0.005
+    # heights from the feet, once the simulation's start has dropped the body onto them (at most
+    # 8 mm off on the kit's geometry, whose feet sit 44 mm beside the segments; 5 mm before)
+    assert np.max(np.abs(measured[2:, 2] - true[2:, 2])) < 0.01
     start = quat_to_matrix(true[0, 3:])
     for pose, odometry in zip(true, measured):  # rotation since the start, from the IMUs alone
         turned = quat_to_matrix(pose[3:]) @ start.T
