@@ -133,8 +133,11 @@ def test_after_a_forced_as_built_the_tools_own_template_is_accepted(lab, tmp_pat
 # the schedule never stalls silently ---------------------------------------------------------
 def test_an_untrained_population_critic_says_what_to_run_and_force_warns(tmp_path):
     with init_project(tmp_path / "lab", robot="daisy", seed=0, preset="quick") as project:
+        # a small search: the subject is what the schedule says (on the kit's geometry most
+        # designs an untrained critic leads to fail the support check, at 0.1-0.4 s each)
         project = _small(project, schedule__n_initial_designs=1, schedule__episodes_initial_design=2,
-                         proposal__min_episodes_to_exploit=2)  # fmt: skip
+                         proposal__min_episodes_to_exploit=2, proposal__pso_particles=50,
+                         proposal__pso_iterations=10)  # fmt: skip
         start_design(project, project.design_space.original().as_dict(), "initial")
         adapter = PyBulletSimAdapter(project.config.sim)
         run_trials(project, adapter, "pybullet-sim", 2)  # the first design: no population training
