@@ -87,6 +87,7 @@ class PyBulletSimAdapter:
         self._plane = -1
         self._ready = False
         self._start_yaw = 0.0  # rad, the heading at reset: yaw is observed from it
+        self._orientation: Any = (0.0, 0.0, 0.0, 1.0)  # the root's (x, y, z, w) the last observation read
 
     # lifecycle ---------------------------------------------------------------------------
     def mount(self, design: Design) -> None:
@@ -165,14 +166,12 @@ class PyBulletSimAdapter:
         movable = [
             j for j in range(p.getNumJoints(body)) if p.getJointInfo(body, j)[2] != pybullet.JOINT_FIXED
         ]
+        columns = [movable.index(j) - len(movable) for j in self._joint_ids]  # from the end: after the base's
         lightest = np.full(len(self._joint_ids), np.inf)
         for pose in self._working_poses():
             positions = dict(zip(self._joint_ids, pose.tolist()))
             mass_matrix = np.array(p.calculateMassMatrix(body, [positions.get(j, 0.0) for j in movable]))
-            base_dofs = len(mass_matrix) - len(movable)  # 6 on a floating base, 0 on a fixed one
-            column = {j: base_dofs + i for i, j in enumerate(movable)}
-            inverse_diagonal = np.diag(np.linalg.inv(mass_matrix))
-            lightest = np.minimum(lightest, 1.0 / inverse_diagonal[[column[j] for j in self._joint_ids]])
+            lightest = np.minimum(lightest, 1.0 / np.diag(np.linalg.inv(mass_matrix))[columns])
         return lightest
 
     def _working_poses(self) -> Iterator[np.ndarray]:
@@ -184,10 +183,9 @@ class PyBulletSimAdapter:
         if not self.model.limbs:
             return
         kinds = [name.split("/", 1)[1] for name in self.model.joint_names]
-        names = sorted(set(kinds), key=kinds.index)
-        for levels in itertools.product((-1.0, 0.0, 1.0), repeat=len(names)):
-            action = np.array([levels[names.index(kind)] for kind in kinds])
-            yield self.model.action_to_positions(action)
+        kind_of = [sorted(set(kinds), key=kinds.index).index(kind) for kind in kinds]
+        for levels in itertools.product((-1.0, 0.0, 1.0), repeat=max(kind_of) + 1):
+            yield self.model.action_to_positions(np.array(levels)[kind_of])
 
     def close(self) -> None:
         if self._client is not None:
@@ -292,11 +290,13 @@ class PyBulletSimAdapter:
 
     def _feedforward_efforts(self, states: Any) -> list[float] | None:
         """The description's feed-forward efforts for this control step, from the joints' states
-        and the chassis's tilt at its start (held over its physics steps, as a command is)."""
+        and the chassis's tilt at its start, as the last observation read them (held over its
+        physics steps, as a command is)."""
         if self._feedforward is None:
             return None
-        orientation = self._calls.base_pose(self._body)[1]
-        return self._feedforward.efforts_at(np.array([state[0] for state in states]), orientation).tolist()
+        return self._feedforward.efforts_at(
+            np.array([state[0] for state in states]), self._orientation
+        ).tolist()
 
     def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
         """The observations (joint positions, velocities, then the base values the description
@@ -304,6 +304,7 @@ class PyBulletSimAdapter:
         assert self.model is not None
         states = self._joint_states
         position, orientation, linear, angular = self._root_state()
+        self._orientation = orientation  # where the next control step's feed-forward starts from
         pose = (*position, *orientation)
         observation = build_observation(
             self.model,

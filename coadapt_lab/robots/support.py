@@ -308,7 +308,7 @@ class _Balance:
     def _rest(self, found: _Trial, stance: np.ndarray, share: float) -> _Rest:
         rotation, state = found.rotation, found.state
         # what every loop applies: a stance leg's carries its share, a lifted leg's its own links
-        torques = self._loops(state, rotation.T @ [0.0, 0.0, -GRAVITY * share], stance)
+        torques = self._loops(state, rotation.T @ [0.0, 0.0, -GRAVITY * share], self._down(stance))
         return _Rest(rotation, found.position, torques, stance, found.forces @ rotation.T, share)
 
     def _imbalance(
@@ -319,15 +319,16 @@ class _Balance:
         state = legs.reach(self.angles, (feet - position) @ rotation, stance)
         self.angles = state.angles
         gravity = rotation.T @ [0.0, 0.0, -GRAVITY * share]
-        lifted = ~np.isin(np.arange(len(self.targets)), stance)
+        down = self._down(stance)
+        lifted = ~down
         angles = state.angles.copy()
         angles[lifted] = self.targets[lifted]  # from its targets each time: a function of the pose alone
         for _ in range(LIFTED_SAG_STEPS if lifted.any() else 0):
             # a lifted leg sags (or, pushed, reaches down) until its joints balance
-            torques = self._loops(state, gravity, stance) + legs.gravity_torques(state, gravity)
+            torques = self._loops(state, gravity, down) + legs.gravity_torques(state, gravity)
             angles[lifted] += torques[lifted] / self.kp[lifted]
             state = legs.state(angles)
-        torques = self._loops(state, gravity, stance) + legs.gravity_torques(state, gravity)
+        torques = self._loops(state, gravity, down) + legs.gravity_torques(state, gravity)
         # each stance leg: motor and weight torques plus the ground's (rows . force) sum to zero
         forces = -np.linalg.solve(state.jacobians()[stance], torques[stance][..., None])[..., 0]
         force = forces.sum(axis=0) + legs.total_mass * gravity
@@ -336,13 +337,18 @@ class _Balance:
         )
         return np.concatenate([force, moment / MOMENT_ARM]), _Trial(x, rotation, position, state, forces)
 
-    def _loops(self, state: LegState, gravity: np.ndarray, stance: np.ndarray) -> np.ndarray:
+    def _down(self, stance: np.ndarray) -> np.ndarray:
+        """(legs,) bool: which feet are in `stance` (indices)."""
+        down = np.zeros(len(self.targets), dtype=bool)
+        down[stance] = True
+        return down
+
+    def _loops(self, state: LegState, gravity: np.ndarray, down: np.ndarray) -> np.ndarray:
         """(legs, joints) what the position loops apply: their sag torque, and the feed-forward
-        (its share of the weight on the pinned feet: in the rest it solves for, the feet down)."""
+        (its share of the weight on the feet `down`: in the rest it solves for, the pinned ones)."""
         torques = self.kp * (self.targets - state.angles)
         if self.feedforward is None:
             return torques
-        down = np.isin(np.arange(len(self.targets)), stance)
         return torques + self.feedforward.leg_efforts(state, gravity, down)
 
     def _differences(
